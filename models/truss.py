@@ -1,0 +1,669 @@
+"""Target truss structures: connectors at nodes joined by typed links.
+
+A :class:`Truss` is the shape the robots must build. Every node holds one connector (part type
+:data:`CONNECTOR`); every edge holds one link whose type fixes its nominal length. Building starts
+at the grounded nodes. The part weights are the beta_u of Eq. 1 in Yun & Rus, "Adaptation to Robot
+Failures and Shape Change in Decentralized Construction".
+
+File schema
+-----------
+TOML (``.toml``, read with :mod:`tomllib`) and JSON (``.json``, read with :mod:`json`) share one
+schema. In TOML the top-level keys must come before the ``[tables]``, or they would belong to
+the last table::
+
+    name = "a-bridge"                             # required, non-empty string
+    nodes = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]    # required, x, y, z in metres, z up;
+                                                  #   [x, y] rows are allowed (z = 0)
+    grounded = [0, 1]                             # required, >= 1 node index; building starts here
+    edges = [[0, 1, "side"]]                      # required, [node u, node v, link type name];
+                                                  #   u > v is allowed and stored as (v, u)
+
+    [connector]                                   # optional
+    weight = 1.0                                  # optional, default 1, > 0
+
+    [link_types.side]                             # required, >= 1 link type
+    length = 1.0                                  # required, nominal length, metres, > 0
+    tolerance = 0.005                             # required, allowed |length - nominal|, > 0
+    weight = 1.0                                  # optional, default 1, > 0
+
+The JSON form is the same data as one object, e.g.
+``{"name": "a-bridge", "link_types": {"side": {"length": 1.0, "tolerance": 0.005}}, ...}``.
+
+Every problem raises one :class:`~trussim.errors.StructureError` that names the offending key,
+node or edge and, where there is a choice, the valid choices. A structure must also be connected:
+every node reachable from a grounded node through edges.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from trussim.errors import StructureError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10 has no tomllib; tomli is the same parser
+    import tomli as tomllib
+
+CONNECTOR = "connector"
+"""The part type at every node."""
+
+SUFFIXES = (".toml", ".json")
+"""File suffixes :func:`load_structure` and :func:`save_structure` understand."""
+
+_REQUIRED_KEYS = ("name", "link_types", "nodes", "edges", "grounded")
+_OPTIONAL_KEYS = ("connector",)
+_LINK_KEYS = ("length", "tolerance", "weight")
+_CONNECTOR_KEYS = ("weight",)
+_BARE_KEY_CHARS = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-")
+
+
+class _BadError(Exception):
+    """Internal: what is wrong, without saying where the structure came from."""
+
+
+def _positive(value: float, what: str) -> float:
+    """A finite number > 0 (lengths, tolerances, weights), or a _BadError naming `what`."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise _BadError(f"{what} must be a number, got {value!r}")
+    number = float(value)
+    if not math.isfinite(number) or number <= 0.0:
+        raise _BadError(f"{what} must be a finite number > 0, got {value!r}")
+    return number
+
+
+def _check_type_name(name: object) -> str:
+    if not isinstance(name, str) or not name.strip():
+        raise _BadError(f"link type name must be a non-empty string, got {name!r}")
+    if name == CONNECTOR:
+        raise _BadError(f"link type name {CONNECTOR!r} is reserved for the part at every node")
+    return name
+
+
+@dataclass(frozen=True)
+class LinkType:
+    """One kind of link: its nominal length decides which edges it fits."""
+
+    name: str
+    length: float
+    tolerance: float
+    weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        try:
+            _check_type_name(self.name)
+            for attr in ("length", "tolerance", "weight"):
+                value = _positive(getattr(self, attr), f"link type {self.name!r}: {attr}")
+                object.__setattr__(self, attr, value)
+        except _BadError as exc:
+            raise StructureError(str(exc)) from None
+
+    def fits(self, length: float) -> bool:
+        """Whether an edge of this length can take this link type."""
+        return abs(length - self.length) <= self.tolerance
+
+
+@dataclass(frozen=True)
+class Slot:
+    """A place in the structure that takes one part: a node (connector) or an edge (link).
+
+    Equality and hashing ignore `position`, which follows from the nodes.
+    """
+
+    key: str
+    part_type: str
+    nodes: tuple[int, ...]
+    position: np.ndarray = field(compare=False)
+
+    @property
+    def is_node(self) -> bool:
+        return len(self.nodes) == 1
+
+
+def node_key(k: int) -> str:
+    """Slot key of node k."""
+    return f"node:{k}"
+
+
+def edge_key(u: int, v: int) -> str:
+    """Slot key of the edge between nodes u and v (either order)."""
+    a, b = (u, v) if u < v else (v, u)
+    return f"edge:{a}-{b}"
+
+
+class UnknownSlotError(StructureError, KeyError):
+    """A slot key that is not in the truss; a KeyError too, as for any failed lookup."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class Truss:
+    """A validated target structure; immutable, compared by identity."""
+
+    name: str
+    nodes: np.ndarray
+    edges: tuple[tuple[int, int], ...]
+    edge_types: tuple[str, ...]
+    link_types: Mapping[str, LinkType]
+    grounded: tuple[int, ...]
+    connector_weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        try:
+            self._normalise_and_check()
+        except _BadError as exc:
+            error = StructureError(f"structure {self.name!r}: {exc}")
+            error.detail = str(exc)  # type: ignore[attr-defined]
+            raise error from None
+
+    def _normalise_and_check(self) -> None:
+        set_ = object.__setattr__
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise _BadError(f"name must be a non-empty string, got {self.name!r}")
+        set_(self, "connector_weight", _positive(self.connector_weight, "connector weight"))
+
+        types: dict[str, LinkType] = {}
+        for key, link in dict(self.link_types).items():
+            if not isinstance(link, LinkType):
+                raise _BadError(f"link type {key!r} must be a LinkType, got {link!r}")
+            if key != link.name:
+                raise _BadError(f"link type under key {key!r} is named {link.name!r}")
+            types[key] = link
+        if not types:
+            raise _BadError("link_types is empty; declare at least one link type")
+        set_(self, "link_types", MappingProxyType(types))
+
+        try:
+            nodes = np.array(self.nodes, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise _BadError(f"nodes must be numbers ({exc})") from None
+        if nodes.ndim != 2 or nodes.shape[1] != 3 or nodes.shape[0] == 0:
+            raise _BadError(f"nodes must be a non-empty (K, 3) array, got shape {nodes.shape}")
+        bad = np.flatnonzero(~np.isfinite(nodes).all(axis=1))
+        if bad.size:
+            raise _BadError(f"node {bad[0]} has a non-finite coordinate {nodes[bad[0]].tolist()}")
+        set_(self, "nodes", _readonly(nodes))
+        n_nodes = len(nodes)
+
+        edge_types = tuple(self.edge_types)
+        raw_edges = tuple(self.edges)
+        if len(edge_types) != len(raw_edges):
+            raise _BadError(f"{len(raw_edges)} edges but {len(edge_types)} edge types")
+        edges: list[tuple[int, int]] = []
+        seen: dict[tuple[int, int], int] = {}
+        for i, (edge, type_name) in enumerate(zip(raw_edges, edge_types, strict=True)):
+            if len(edge) != 2:
+                raise _BadError(f"edge {i} must be a node pair (u, v), got {edge!r}")
+            u, v = (_index(x, f"edge {i}: node") for x in edge)
+            label = f"edge {i} [{u}, {v}, {type_name!r}]"
+            for end in (u, v):
+                if not 0 <= end < n_nodes:
+                    raise _BadError(
+                        f"{label}: node {end} is out of range (nodes are 0..{n_nodes - 1})"
+                    )
+            if u == v:
+                raise _BadError(f"{label} joins node {u} to itself")
+            if type_name not in types:
+                declared = ", ".join(sorted(types))
+                raise _BadError(f"{label}: unknown link type {type_name!r}; declared: {declared}")
+            pair = (u, v) if u < v else (v, u)
+            if pair in seen:
+                raise _BadError(
+                    f"{label} duplicates edge {seen[pair]} (nodes {pair[0]} and {pair[1]})"
+                )
+            seen[pair] = i
+            length = float(np.linalg.norm(nodes[u] - nodes[v]))
+            if length == 0.0:
+                raise _BadError(f"{label} has zero length: nodes {u} and {v} coincide")
+            link = types[type_name]
+            if not link.fits(length):
+                raise _BadError(
+                    f"{label} is {length:.6g} m long, but {type_name!r} links are "
+                    f"{link.length:.6g} m ± {link.tolerance:.6g} m"
+                )
+            edges.append(pair)
+        set_(self, "edges", tuple(edges))
+        set_(self, "edge_types", tuple(str(t) for t in edge_types))
+
+        degree = np.zeros(n_nodes, dtype=np.int64)
+        for u, v in edges:
+            degree[u] += 1
+            degree[v] += 1
+        lonely = np.flatnonzero(degree == 0)
+        if lonely.size:
+            raise _BadError(f"node {lonely[0]} has no edge; every node must hold a link")
+        self.__dict__["degree"] = _readonly(degree)  # prime the cached property
+
+        rounded = np.round(nodes, 9)
+        _, first, inverse = np.unique(rounded, axis=0, return_index=True, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        for k in range(n_nodes):
+            if first[inverse[k]] != k:
+                raise _BadError(f"nodes {first[inverse[k]]} and {k} are at the same position")
+
+        grounded = [_index(g, "grounded node") for g in self.grounded]
+        if not grounded:
+            raise _BadError("grounded is empty; at least one node must be grounded")
+        for g in grounded:
+            if not 0 <= g < n_nodes:
+                raise _BadError(f"grounded node {g} is out of range (nodes are 0..{n_nodes - 1})")
+        if len(set(grounded)) != len(grounded):
+            twice = next(g for g in grounded if grounded.count(g) > 1)
+            raise _BadError(f"grounded node {twice} is listed twice")
+        set_(self, "grounded", tuple(sorted(grounded)))
+
+        reached = np.zeros(n_nodes, dtype=bool)
+        stack = list(grounded)
+        reached[stack] = True
+        adjacency = self._adjacency
+        while stack:
+            k = stack.pop()
+            for e in adjacency[k]:
+                u, v = edges[e]
+                other = v if u == k else u
+                if not reached[other]:
+                    reached[other] = True
+                    stack.append(other)
+        if not reached.all():
+            k = int(np.flatnonzero(~reached)[0])
+            raise _BadError(f"node {k} is not connected to any grounded node")
+
+    def __repr__(self) -> str:
+        return (
+            f"Truss({self.name!r}, {len(self.nodes)} nodes, {len(self.edges)} edges, "
+            f"grounded={list(self.grounded)})"
+        )
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # MappingProxyType does not pickle; rebuild from plain values (this also re-validates).
+        return (
+            Truss,
+            (
+                self.name,
+                np.array(self.nodes),
+                self.edges,
+                self.edge_types,
+                dict(self.link_types),
+                self.grounded,
+                self.connector_weight,
+            ),
+        )
+
+    @property
+    def part_types(self) -> tuple[str, ...]:
+        """Connector first, then every declared link type in name order."""
+        return (CONNECTOR, *sorted(self.link_types))
+
+    @property
+    def planar(self) -> bool:
+        """Whether all nodes share one z (the structure lies in an x-y plane)."""
+        z = self.nodes[:, 2]
+        return bool(np.all(np.abs(z - z[0]) <= 1e-9))
+
+    @cached_property
+    def degree(self) -> np.ndarray:
+        """Number of edges at each node."""
+        degree = np.zeros(len(self.nodes), dtype=np.int64)
+        for u, v in self.edges:
+            degree[u] += 1
+            degree[v] += 1
+        return _readonly(degree)
+
+    @cached_property
+    def _adjacency(self) -> tuple[tuple[int, ...], ...]:
+        touching: list[list[int]] = [[] for _ in range(len(self.nodes))]
+        for e, (u, v) in enumerate(self.edges):
+            touching[u].append(e)
+            touching[v].append(e)
+        return tuple(tuple(t) for t in touching)
+
+    def neighbours_of_node(self, k: int) -> tuple[int, ...]:
+        """Indices of the edges touching node k, ascending."""
+        last = len(self.nodes) - 1
+        if not 0 <= k <= last:
+            raise StructureError(f"structure {self.name!r}: node {k} is out of range (0..{last})")
+        return self._adjacency[k]
+
+    @cached_property
+    def edge_lengths(self) -> np.ndarray:
+        """Length of every edge, metres, in edge order."""
+        edges = np.array(self.edges, dtype=np.int64).reshape(-1, 2)
+        lengths = np.linalg.norm(self.nodes[edges[:, 1]] - self.nodes[edges[:, 0]], axis=1)
+        return _readonly(lengths)
+
+    @cached_property
+    def slots(self) -> tuple[Slot, ...]:
+        """Every node slot in node order, then every edge slot in edge order."""
+        node_slots = [
+            Slot(node_key(k), CONNECTOR, (k,), _readonly(self.nodes[k].copy()))
+            for k in range(len(self.nodes))
+        ]
+        edge_slots = [
+            Slot(edge_key(u, v), t, (u, v), _readonly((self.nodes[u] + self.nodes[v]) / 2.0))
+            for (u, v), t in zip(self.edges, self.edge_types, strict=True)
+        ]
+        return (*node_slots, *edge_slots)
+
+    @cached_property
+    def _slot_indices(self) -> Mapping[str, int]:
+        return MappingProxyType({slot.key: i for i, slot in enumerate(self.slots)})
+
+    def slot_index(self, key: str) -> int:
+        """Position of the slot with this key in :attr:`slots`."""
+        try:
+            return self._slot_indices[key]
+        except KeyError:
+            raise UnknownSlotError(
+                f"structure {self.name!r} has no slot {key!r}; keys look like 'node:K' or "
+                f"'edge:U-V' with U < V (nodes are 0..{len(self.nodes) - 1})"
+            ) from None
+
+    @property
+    def parts_required(self) -> dict[str, int]:
+        """How many parts of each type the finished structure holds (0 for unused types)."""
+        counts = dict.fromkeys(self.part_types, 0)
+        counts[CONNECTOR] = len(self.nodes)
+        for t in self.edge_types:
+            counts[t] += 1
+        return counts
+
+    def weight_of(self, part_type: str) -> float:
+        """beta of a part type in Eq. 1."""
+        if part_type == CONNECTOR:
+            return self.connector_weight
+        try:
+            return self.link_types[part_type].weight
+        except KeyError:
+            raise StructureError(
+                f"structure {self.name!r}: unknown part type {part_type!r}; "
+                f"part types: {', '.join(self.part_types)}"
+            ) from None
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data in the file schema; :func:`parse_structure` reads it back."""
+        return {
+            "name": self.name,
+            "connector": {"weight": self.connector_weight},
+            "link_types": {
+                name: {"length": lt.length, "tolerance": lt.tolerance, "weight": lt.weight}
+                for name, lt in sorted(self.link_types.items())
+            },
+            "nodes": [[float(x) for x in row] for row in self.nodes],
+            "grounded": list(self.grounded),
+            "edges": [[u, v, t] for (u, v), t in zip(self.edges, self.edge_types, strict=True)],
+        }
+
+
+def _index(value: object, what: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise _BadError(f"{what} {value!r} is not an integer index")
+    return int(value)
+
+
+def _number(value: object, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise _BadError(f"{what} {value!r} is not a number")
+    return float(value)
+
+
+def _check_keys(
+    table: object, what: str, required: Sequence[str], optional: Sequence[str]
+) -> Mapping:
+    if not isinstance(table, Mapping):
+        raise _BadError(f"{what} must be a table, got {type(table).__name__}")
+    unknown = [k for k in table if k not in required and k not in optional]
+    if unknown:
+        valid = ", ".join([*required, *optional])
+        raise _BadError(f"{what}: unknown key {unknown[0]!r}; valid keys: {valid}")
+    missing = [k for k in required if k not in table]
+    if missing:
+        plural = "s" if len(missing) > 1 else ""
+        raise _BadError(f"{what}: missing key{plural} {', '.join(missing)}")
+    return table
+
+
+def _list(value: object, what: str) -> list:
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
+        raise _BadError(f"{what} must be a list, got {type(value).__name__}")
+    return list(value)
+
+
+def _parse(data: object) -> Truss:
+    if isinstance(data, Mapping) and not data:
+        raise _BadError("is empty")
+    top = _check_keys(data, "top level", _REQUIRED_KEYS, _OPTIONAL_KEYS)
+
+    name = top["name"]
+    if not isinstance(name, str) or not name.strip():
+        raise _BadError(f"name must be a non-empty string, got {name!r}")
+
+    connector = _check_keys(top.get("connector", {}), "connector", (), _CONNECTOR_KEYS)
+    connector_weight = _positive(connector.get("weight", 1.0), "connector weight")
+
+    tables = top["link_types"]
+    if not isinstance(tables, Mapping):
+        raise _BadError(f"link_types must be a table, got {type(tables).__name__}")
+    if not tables:
+        raise _BadError("link_types is empty; declare at least one link type")
+    link_types: dict[str, LinkType] = {}
+    for type_name, spec in tables.items():
+        _check_type_name(type_name)
+        what = f"link type {type_name!r}"
+        spec = _check_keys(spec, what, ("length", "tolerance"), ("weight",))
+        link_types[type_name] = LinkType(
+            type_name,
+            _positive(spec["length"], f"{what}: length"),
+            _positive(spec["tolerance"], f"{what}: tolerance"),
+            _positive(spec.get("weight", 1.0), f"{what}: weight"),
+        )
+
+    rows = _list(top["nodes"], "nodes")
+    if not rows:
+        raise _BadError("nodes is empty")
+    nodes = np.zeros((len(rows), 3))
+    for k, row in enumerate(rows):
+        row = _list(row, f"node {k}")
+        if len(row) not in (2, 3):
+            raise _BadError(f"node {k} must be [x, y] or [x, y, z], got {len(row)} values")
+        coords = [_number(x, f"node {k}: coordinate") for x in row]
+        if not all(math.isfinite(c) for c in coords):
+            raise _BadError(f"node {k} has a non-finite coordinate {coords}")
+        nodes[k, : len(coords)] = coords
+
+    edges: list[tuple[int, int]] = []
+    edge_types: list[str] = []
+    for i, row in enumerate(_list(top["edges"], "edges")):
+        row = _list(row, f"edge {i}")
+        if len(row) != 3:
+            raise _BadError(f"edge {i} must be [node u, node v, link type], got {row!r}")
+        u = _index(row[0], f"edge {i}: node")
+        v = _index(row[1], f"edge {i}: node")
+        if not isinstance(row[2], str):
+            raise _BadError(
+                f"edge {i}: link type {row[2]!r} is not a name; declared: "
+                f"{', '.join(sorted(link_types))}"
+            )
+        edges.append((u, v))
+        edge_types.append(row[2])
+
+    grounded = [_index(g, "grounded node") for g in _list(top["grounded"], "grounded")]
+    return Truss(
+        name, nodes, tuple(edges), tuple(edge_types), link_types, tuple(grounded), connector_weight
+    )
+
+
+def parse_structure(data: Mapping, source: str = "<data>") -> Truss:
+    """Validate data in the file schema and build its Truss; `source` prefixes every error."""
+    try:
+        return _parse(data)
+    except _BadError as exc:
+        raise StructureError(f"{source}: {exc}") from None
+    except StructureError as exc:
+        raise StructureError(f"{source}: {getattr(exc, 'detail', exc)}") from None
+
+
+def _structures_dir() -> Any:
+    return resources.files("trussim.assets") / "structures"
+
+
+def builtin_names() -> tuple[str, ...]:
+    """Names of the structures shipped in trussim.assets/structures, sorted."""
+    folder = _structures_dir()
+    if not folder.is_dir():
+        return ()
+    return tuple(
+        sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
+    )
+
+
+def _decode(raw: bytes, suffix: str, source: str) -> Mapping:
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise StructureError(f"{source}: not UTF-8 text (byte {exc.start})") from None
+    if not text.strip():
+        raise StructureError(f"{source}: file is empty")
+    if suffix == ".toml":
+        try:
+            return tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise StructureError(f"{source}: cannot parse TOML: {exc}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise StructureError(
+            f"{source}: cannot parse JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}"
+        ) from None
+    if not isinstance(data, dict):
+        raise StructureError(
+            f"{source}: top level must be a JSON object, got {type(data).__name__}"
+        )
+    return data
+
+
+def load_structure(spec: str | os.PathLike[str]) -> Truss:
+    """Load a built-in structure by name, or a .toml/.json structure file by path."""
+    names = builtin_names()
+    if isinstance(spec, str) and spec in names:
+        raw = (_structures_dir() / f"{spec}.toml").read_bytes()
+        return parse_structure(_decode(raw, ".toml", f"built-in {spec!r}"), f"built-in {spec!r}")
+    path = Path(spec)
+    source = str(path)
+    if not path.exists():
+        raise StructureError(
+            f"{str(spec)!r} is not a built-in structure (built-ins: {', '.join(names) or 'none'}) "
+            f"and no file exists at that path; a path to a .toml or .json file must exist"
+        )
+    if path.is_dir():
+        raise StructureError(f"{source}: is a folder, not a .toml or .json structure file")
+    suffix = path.suffix.lower()
+    if suffix not in SUFFIXES:
+        raise StructureError(
+            f"{source}: unknown suffix {path.suffix!r}; structure files end in .toml or .json"
+        )
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise StructureError(f"{source}: cannot read ({exc.strerror or exc})") from None
+    return parse_structure(_decode(raw, suffix, source), source)
+
+
+def _toml_string(text: str) -> str:
+    out = ['"']
+    for ch in text:
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif ch == "\n":
+            out.append("\\n")
+        elif ch == "\t":
+            out.append("\\t")
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04X}")
+        else:
+            out.append(ch)
+    out.append('"')
+    return "".join(out)
+
+
+def _toml_key(key: str) -> str:
+    return key if key and set(key) <= _BARE_KEY_CHARS else _toml_string(key)
+
+
+def _toml_float(x: float) -> str:
+    text = repr(float(x))
+    return text if any(c in text for c in ".en") else text + ".0"
+
+
+def structure_toml(truss: Truss, comment: str | None = None) -> str:
+    """The TOML text of a structure (written by hand: tomllib only reads)."""
+    data = truss.to_dict()
+    lines = [f"# {line}".rstrip() for line in comment.splitlines()] if comment else []
+    lines.append(f"name = {_toml_string(data['name'])}")
+    lines.append("nodes = [")
+    lines.extend(f"    [{', '.join(_toml_float(x) for x in row)}]," for row in data["nodes"])
+    lines.append("]")
+    lines.append(f"grounded = [{', '.join(str(g) for g in data['grounded'])}]")
+    lines.append("edges = [")
+    lines.extend(f"    [{u}, {v}, {_toml_string(t)}]," for u, v, t in data["edges"])
+    lines.append("]")
+    lines.append("")
+    lines.append("[connector]")
+    lines.append(f"weight = {_toml_float(data['connector']['weight'])}")
+    for name, spec in data["link_types"].items():
+        lines.append("")
+        lines.append(f"[link_types.{_toml_key(name)}]")
+        lines.extend(f"{key} = {_toml_float(spec[key])}" for key in _LINK_KEYS)
+    return "\n".join(lines) + "\n"
+
+
+def structure_json(truss: Truss) -> str:
+    """The JSON text of a structure."""
+    return json.dumps(truss.to_dict(), indent=1) + "\n"
+
+
+def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
+    """Write via a temporary file in the same folder, so a failure leaves the old file or none."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as handle:
+            handle.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_structure(truss: Truss, path: str | os.PathLike[str]) -> None:
+    """Write a structure as .toml or .json, chosen by the path's suffix."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".toml":
+        text = structure_toml(truss)
+    elif suffix == ".json":
+        text = structure_json(truss)
+    else:
+        raise StructureError(
+            f"{path}: unknown suffix {path.suffix!r}; structure files end in .toml or .json"
+        )
+    write_text_atomic(path, text)
