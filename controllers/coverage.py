@@ -1,0 +1,176 @@
+"""Equal-mass partitioning: the decentralized coverage controller of Eqs. 4-7.
+
+Each assembling robot i knows the target density phi_t, the team size n (so that an equal
+split has mass 1), its own position and what the robots within communication range broadcast:
+their positions and their masses. From the positions it builds its own Voronoi region
+(`voronoi.voronoi_cell`); from the region's shared faces it gets dM_j/dp_i for itself and each
+Voronoi neighbour j; with the neighbours' broadcast masses it forms
+
+    J_i = sum_{j in {i} u N_i} dM_j/dp_i * prod_{k in {i} u N_i, k != j} M_k        (Eq. 6)
+
+and moves with p_i' = k J_i / (|J_i|^2 + lambda^2) (Eq. 7), capped at its top speed. J_i is
+the part of -dH/dp_i that robot i can know, for H = H0 - prod_i M_i (Eq. 4) with normalised
+masses, so H0 = 1 (Eq. 5).
+
+Nothing here is numerical differentiation, and nothing reads another robot's state except
+through the `Heard` records passed in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from trussim.controllers.voronoi import Cell, voronoi_cell
+from trussim.errors import ConfigError
+from trussim.models.density import Density
+
+
+@dataclass(frozen=True)
+class Heard:
+    """One robot's coverage broadcast: where it is and its normalised mass."""
+
+    id: int
+    position: np.ndarray
+    mass: float
+
+
+@dataclass(frozen=True)
+class CoverageObservation:
+    """What robot `id` knows when it computes its coverage command."""
+
+    id: int
+    position: np.ndarray
+    heard: tuple[Heard, ...]
+
+
+@dataclass(frozen=True)
+class CoverageParams:
+    """Gains of Eq. 7 and the settling rule. Defaults tuned on the built-in bridges."""
+
+    gain: float = 0.5  # k: the local log-product falls at about this rate (1/s) far out
+    lam: float = 0.1  # lambda, keeps the command finite where |J| = 0
+    max_speed: float = 1.0  # m/s, the robot's top speed
+    settle_speed: float = 1e-5  # m/s: below this a robot reports itself settled (stuck) ...
+    settle_imbalance: float = 0.01  # ... or when its local masses are all within this of 1
+    dt: float = 0.1  # s, the control period the command will be held for
+    #: discrete-time safeguard: a tick moves at most this fraction of the step that would
+    #: maximise the robot's linearised local product (see `local_step_limit`); 1/2 because a
+    #: neighbour corrects the same shared face in the same tick. inf gives the bare Eq. 7.
+    step_fraction: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("gain", "lam", "max_speed", "settle_speed", "settle_imbalance", "dt", "step_fraction"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ConfigError(f"coverage parameter {name} must be a positive number, got "
+                                  f"{value}")
+
+
+@dataclass(frozen=True)
+class CoverageCommand:
+    """A robot's velocity and the quantities it used (kept for traces and tests)."""
+
+    velocity: np.ndarray
+    J: np.ndarray
+    mass: float
+    settled: bool
+
+
+class EqualMassCoverage:
+    """One robot's coverage brain; the same object serves every robot (it keeps no state)."""
+
+    def __init__(self, density: Density, n_robots: int, params: CoverageParams | None = None):
+        if n_robots < 1:
+            raise ConfigError(f"need at least one assembling robot, got {n_robots}")
+        self.density = density
+        self.n_robots = n_robots
+        self.params = params or CoverageParams()
+        #: mass of an equal share; dividing by it makes an equal split 1 each
+        self.unit_mass = density.total_mass / n_robots
+
+    def region(self, obs: CoverageObservation) -> Cell:
+        """V_i from the robot's own position and the positions it heard."""
+        ids = np.array([h.id for h in obs.heard], dtype=int)
+        pos = (np.array([h.position for h in obs.heard], dtype=float)
+               if obs.heard else np.zeros((0, self.density.dim)))
+        return voronoi_cell(self.density, obs.position, ids, pos)
+
+    def mass(self, cell: Cell) -> float:
+        """Normalised mass M_Vi (1 = an equal share)."""
+        return cell.mass / self.unit_mass
+
+    def command(self, obs: CoverageObservation, cell: Cell | None = None) -> CoverageCommand:
+        """Eq. 7 from the robot's own region and its Voronoi neighbours' broadcast masses."""
+        if cell is None:
+            cell = self.region(obs)
+        heard_mass = {h.id: h.mass for h in obs.heard}
+        own = self.mass(cell)
+        masses = np.array([own] + [heard_mass[j] for j in cell.neighbours])
+        grads = np.vstack([cell.mass_gradient_self()[None, :] if cell.neighbours
+                           else np.zeros((1, self.density.dim)),
+                           -cell.face_integrals]) / self.unit_mass
+        # prod_{k != j} M_k for every j, without dividing (a mass may be zero)
+        before = np.concatenate([[1.0], np.cumprod(masses)[:-1]])
+        after = np.concatenate([np.cumprod(masses[::-1])[-2::-1], [1.0]])
+        J = (before * after) @ grads
+        p = self.params
+        # Eq. 7 with the per-robot gain k_i = k P_i and regulariser lambda_i = lambda P_i, where
+        # P_i is the local product of masses: the same direction J_i (so dH/dt <= 0 still), but
+        # a speed that does not vanish when the robot and its neighbours all hold little mass,
+        # as they do right after deployment beside the depot.
+        local = float(np.prod(masses))
+        velocity = p.gain * local * J / (J @ J + (p.lam * local) ** 2)
+        speed = float(np.linalg.norm(velocity))
+        if speed > p.max_speed:
+            velocity *= p.max_speed / speed
+        # Eq. 7 holds in continuous time; held for a tick it can overshoot where the masses
+        # are very sensitive to p_i, so the step is capped by a line search on the robot's own
+        # linearised local product (all local quantities, direction unchanged).
+        speed = float(np.linalg.norm(velocity))
+        if speed > 0.0 and np.isfinite(p.step_fraction):
+            limit = p.step_fraction * local_step_limit(masses, grads @ (velocity / speed))
+            if speed * p.dt > limit:
+                velocity *= limit / (speed * p.dt)
+                speed = limit / p.dt
+        imbalance = float(np.abs(masses - 1.0).max())
+        settled = speed < p.settle_speed or imbalance < p.settle_imbalance
+        return CoverageCommand(velocity, J, own, settled)
+
+
+def local_step_limit(masses: np.ndarray, slopes: np.ndarray) -> float:
+    """The step s > 0 maximising prod_k (M_k + s g_k): the root of sum_k g_k / (M_k + s g_k).
+
+    `slopes` are g_k = dM_k/ds along the chosen direction. The sum falls monotonically in s,
+    so a safeguarded Newton iteration finds the root; without a falling mass it is inf.
+    """
+    falling = slopes < 0.0
+    if not falling.any():
+        return float("inf")
+    s_max = float(np.min(-masses[falling] / slopes[falling]))
+    lo, hi = 0.0, s_max
+    s = 0.5 * s_max
+    for _ in range(60):
+        den = masses + s * slopes
+        f = float((slopes / den).sum())
+        if f > 0.0:
+            lo = s
+        else:
+            hi = s
+        df = -float(((slopes / den) ** 2).sum())
+        nxt = s - f / df if df < 0.0 else 0.5 * (lo + hi)
+        s = nxt if lo < nxt < hi else 0.5 * (lo + hi)
+        if hi - lo < 1e-12 * s_max:
+            break
+    return s
+
+
+def cost(masses: np.ndarray) -> float:
+    """H = H0 - prod M_i with normalised masses, so H0 = 1 and a perfect split gives 0."""
+    return float(1.0 - np.prod(masses))
+
+
+def relative_spread(masses: np.ndarray) -> float:
+    m = np.asarray(masses, dtype=float)
+    return float((m.max() - m.min()) / m.mean())

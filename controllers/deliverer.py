@@ -1,0 +1,184 @@
+"""The delivering robot's state machine: IDLE, ToSOURCE, ToTARGET, ToASSEMBLY (Algorithm 1).
+
+A deliverer fetches at the depot the part type that the assemblers it last heard from can
+place, samples a target t ~ phi_t, and at t asks the region's owner (the assembler whose
+virtual centre is nearest t) for its own and its Voronoi neighbours' demand:
+
+- `local-max`: it chooses the largest demanding mass among the owner and the owner's
+  neighbours (from their broadcasts; never a global argmax);
+- `probabilistic`: the owner only (balls into bins, Theorem 1).
+
+It promises the part to the chosen robot, goes to it, and hands the part over only if that
+robot can place it now; otherwise it offers it to the next candidate by demand. With no
+taker it samples a new target, and after `max_retries` it takes the part back to the depot.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from trussim.controllers.messages import (
+    AssemblerBroadcast,
+    AssemblerState,
+    Command,
+    DelivererObservation,
+    DelivererState,
+    Promise,
+    reached,
+)
+from trussim.errors import ConfigError
+from trussim.models.density import Density
+
+POLICIES = ("local-max", "probabilistic")
+
+
+class DelivererAgent:
+    """One delivering robot's brain: its own Generator, the density, and what it last heard."""
+
+    def __init__(self, robot_id: int, density: Density, part_types: tuple[str, ...],
+                 depot: np.ndarray, policy: str, rng: np.random.Generator,
+                 max_retries: int = 3):
+        if policy not in POLICIES:
+            raise ConfigError(f"unknown delivery policy {policy!r}; choose one of "
+                              f"{', '.join(POLICIES)}")
+        self.id = robot_id
+        self.density = density
+        self.types = part_types
+        self.depot = np.array(depot, dtype=float)
+        self.policy = policy
+        self.rng = rng
+        self.max_retries = max_retries
+        self.state = DelivererState.IDLE
+        self.target: np.ndarray | None = None
+        self.chosen: int | None = None
+        self.candidates: tuple[int, ...] = ()
+        self.last_heard: dict[int, AssemblerBroadcast] = {}
+        self.retries = 0
+        self.returning = False
+        self.done = False
+
+    # -- decisions -----------------------------------------------------------------------
+    def owner_of(self, q: np.ndarray, heard: dict[int, AssemblerBroadcast]) -> int | None:
+        """The assembler whose region holds q: nearest virtual centre, ties to the lower id."""
+        if not heard:
+            return None
+        ids = sorted(heard)
+        d2 = [float(((heard[j].centre - q) ** 2).sum()) for j in ids]
+        return ids[int(np.argmin(d2))]
+
+    def candidates_at(self, q: np.ndarray, heard: dict[int, AssemblerBroadcast]
+                      ) -> tuple[int, ...]:
+        owner = self.owner_of(q, heard)
+        if owner is None:
+            return ()
+        if self.policy == "probabilistic":
+            return (owner,)
+        return (owner, *(j for j in heard[owner].neighbours if j in heard))
+
+    def pick(self, part_type: str, candidates: tuple[int, ...],
+             heard: dict[int, AssemblerBroadcast], exclude: frozenset[int] = frozenset()
+             ) -> int | None:
+        """Largest demanding mass first (ties: lower id) among those that can place the part."""
+        u = self.types.index(part_type)
+        ranked = sorted((j for j in candidates if j in heard and j not in exclude),
+                        key=lambda j: (-heard[j].total_demand, j))
+        for j in ranked:
+            if heard[j].placeable[u] > 0:
+                return j
+        return None
+
+    def choose_type(self, stock: tuple[int, ...], heard: dict[int, AssemblerBroadcast]
+                    ) -> str | None:
+        """The type in stock that the robots it last heard from can place (then: need)."""
+        in_stock = [k for k, n in enumerate(stock) if n > 0]
+        if not in_stock:
+            return None
+        names = set(self.candidates) & set(heard) or set(heard)
+        sources = [heard[j] for j in sorted(names)]
+        for score in (lambda b, k: b.placeable[k], lambda b, k: b.demand[k]):
+            totals = [sum(score(b, k) for b in sources) for k in in_stock]
+            if max(totals, default=0) > 0:
+                return self.types[in_stock[int(np.argmax(totals))]]
+        return self.types[max(in_stock, key=lambda k: (stock[k], -k))]
+
+    # -- the state machine ---------------------------------------------------------------
+    def step(self, obs: DelivererObservation) -> Command:
+        heard = {b.id: b for b in obs.heard}
+        messages: list[tuple[int, Promise]] = []
+        action = None
+        target = None
+
+        if self.state is DelivererState.IDLE and not self.done:
+            self.state = DelivererState.TO_SOURCE
+
+        if self.state is DelivererState.TO_ASSEMBLY and obs.carrying is None:
+            # the hand-over went through
+            self.chosen = None
+            self.state = DelivererState.TO_SOURCE
+
+        if self.state is DelivererState.TO_SOURCE:
+            if obs.at_depot and reached(obs, self.depot):
+                if obs.carrying is not None and self.returning:
+                    action = "return"
+                elif obs.carrying is not None:
+                    self.target = self.density.sample(self.rng)
+                    self.retries = 0
+                    self.state = DelivererState.TO_TARGET
+                else:
+                    self.returning = False
+                    part_type = self.choose_type(obs.depot_stock or (), heard)
+                    if part_type is None:
+                        self.done = True
+                        self.state = DelivererState.IDLE
+                    else:
+                        action, target = "pickup", part_type
+
+        if self.state is DelivererState.TO_TARGET and reached(obs, self.target):
+            self.last_heard = heard
+            self.candidates = self.candidates_at(self.target, heard)
+            self.chosen = self.pick(obs.carrying, self.candidates, heard)
+            if self.chosen is not None:
+                messages.append((self.chosen, Promise(self.id, obs.carrying)))
+                self.state = DelivererState.TO_ASSEMBLY
+            else:
+                self._give_up_or_retry()
+
+        goal = None
+        if self.state is DelivererState.TO_ASSEMBLY:
+            b = heard.get(self.chosen)
+            if b is None or (b.state is AssemblerState.WAITING
+                             and obs.carrying not in b.can_accept
+                             and reached(obs, b.position)):
+                # gone out of range, or cannot take it now: next candidate by demand
+                messages.append((self.chosen, Promise(self.id, obs.carrying, cancel=True)))
+                nxt = self.pick(obs.carrying, self.candidates, heard,
+                                exclude=frozenset({self.chosen}))
+                self.chosen = nxt
+                if nxt is None:
+                    self._give_up_or_retry()
+                else:
+                    messages.append((nxt, Promise(self.id, obs.carrying)))
+                    b = heard[nxt]
+            if self.state is DelivererState.TO_ASSEMBLY:
+                if b.state is AssemblerState.WAITING:
+                    goal = b.position
+                    if reached(obs, b.position) and obs.carrying in b.can_accept:
+                        action, target = "handover", b.id
+                else:
+                    goal = obs.position  # hold here until it is ready
+
+        if self.state is DelivererState.TO_SOURCE:
+            goal = self.depot
+        elif self.state is DelivererState.TO_TARGET:
+            goal = self.target
+        return Command(goal=goal, action=action, target=target, messages=tuple(messages))
+
+    def _give_up_or_retry(self) -> None:
+        self.retries += 1
+        self.chosen = None
+        if self.retries > self.max_retries:
+            self.returning = True
+            self.state = DelivererState.TO_SOURCE
+        else:
+            self.target = self.density.sample(self.rng)
+            self.state = DelivererState.TO_TARGET

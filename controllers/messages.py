@@ -1,0 +1,119 @@
+"""The Observation/Command seam between the robots' brains and the worlds that carry them.
+
+A world (kinematic or physics) builds one Observation per robot from what that robot senses
+and what it hears within communication range, and carries out the Command it gets back. The
+agents never see world state: a decision that is not a function of an Observation (and the
+agent's own memory) cannot be written against these types.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+
+class AssemblerState(Enum):
+    """States of an assembling robot (the paper's Sec. IV-C lists all six)."""
+
+    IDLE = "IDLE"
+    WAITING = "WAITING"
+    MOVING_ASSEMBLY = "MOVING_ASSEMBLY"
+    ASSEMBLING = "ASSEMBLING"
+    MOVING_DISASSEMBLY = "MOVING_DISASSEMBLY"
+    DISASSEMBLING = "DISASSEMBLING"
+
+
+class DelivererState(Enum):
+    """States of a delivering robot (Algorithm 6 adds ToPICKUP and PICKING for disassembly)."""
+
+    IDLE = "IDLE"
+    TO_SOURCE = "ToSOURCE"
+    TO_TARGET = "ToTARGET"
+    TO_ASSEMBLY = "ToASSEMBLY"
+    TO_PICKUP = "ToPICKUP"
+    PICKING = "PICKING"
+
+
+#: integer codes for traces, in declaration order
+ASSEMBLER_CODES = {s: k for k, s in enumerate(AssemblerState)}
+DELIVERER_CODES = {s: k for k, s in enumerate(DelivererState)}
+
+
+@dataclass(frozen=True)
+class AssemblerBroadcast:
+    """What an assembling robot tells every robot in range, every control tick."""
+
+    id: int
+    position: np.ndarray  # where it is now
+    centre: np.ndarray  # its virtual centre: its region is the Voronoi cell of this point
+    state: AssemblerState
+    mass: float  # normalised region mass
+    demand: tuple[int, ...]  # D_i per part type: unplaced and unpromised parts of its region
+    placeable: tuple[int, ...]  # per type: slots it can fill now, less parts promised to it
+    can_accept: tuple[str, ...]  # types it would take in a hand-over right now
+    neighbours: tuple[int, ...]  # its Voronoi neighbours (by virtual centres)
+    placed: frozenset[int]  # slots it has placed (neighbours use them for placement rules)
+
+    @property
+    def total_demand(self) -> int:
+        return int(sum(self.demand))
+
+
+@dataclass(frozen=True)
+class Promise:
+    """Deliverer -> assembler: 'I am bringing you a part of this type' (or no longer)."""
+
+    sender: int
+    part_type: str
+    cancel: bool = False
+
+
+@dataclass(frozen=True)
+class AssemblerObservation:
+    id: int
+    time: float
+    position: np.ndarray
+    goal: np.ndarray | None  # the goal the world is taking it to (from its last command)
+    arrived: bool  # at that goal
+    held: str | None  # type of the part in its hands, if any
+    received_from: int | None  # the deliverer whose hand-over it took since last time
+    placed_slot: int | None  # the slot it finished assembling since the last observation
+    inbox: tuple[Promise, ...]
+    heard: tuple[AssemblerBroadcast, ...]  # other assemblers within range
+
+
+@dataclass(frozen=True)
+class DelivererObservation:
+    id: int
+    time: float
+    position: np.ndarray
+    goal: np.ndarray | None
+    arrived: bool
+    carrying: str | None
+    at_depot: bool
+    depot_stock: tuple[int, ...] | None  # per part type; the depot tells robots docked at it
+    heard: tuple[AssemblerBroadcast, ...]  # assemblers within range
+
+
+def reached(obs: AssemblerObservation | DelivererObservation, goal: np.ndarray) -> bool:
+    """True when the world reports arrival at this very goal (not at an older one)."""
+    return bool(obs.arrived and obs.goal is not None
+                and np.array_equal(np.asarray(obs.goal), np.asarray(goal)))
+
+
+@dataclass(frozen=True)
+class Command:
+    """What a robot asks its world to do this tick.
+
+    goal: where to go (None: stay). action: one of 'pickup', 'return', 'handover', 'place',
+    'accept' or None; `target` names the part type, the receiving robot or the slot.
+    """
+
+    goal: np.ndarray | None = None
+    action: str | None = None
+    target: int | str | tuple[str, ...] | None = None
+    messages: tuple[tuple[int, Promise], ...] = ()
+    broadcast: AssemblerBroadcast | None = None
+    notes: dict = field(default_factory=dict)

@@ -1,0 +1,377 @@
+"""The kinematic world: point robots with a top speed, an assembly time T_a, and a depot.
+
+Event driven: between events every robot moves in a straight line at its top speed toward
+its goal, so the world jumps from one arrival or assembly completion to the next. At each
+event time it runs synchronous rounds (assemblers observe and command, then deliverers, then
+the world carries the commands out) until nothing changes, then advances. Nothing here makes
+a decision for a robot: it builds Observations, carries messages within communication range,
+and executes Commands.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from trussim.controllers.assembler import AssemblerAgent
+from trussim.controllers.construction import BuildRules
+from trussim.controllers.coverage import CoverageParams, EqualMassCoverage, cost
+from trussim.controllers.deliverer import POLICIES, DelivererAgent
+from trussim.controllers.messages import (
+    ASSEMBLER_CODES,
+    DELIVERER_CODES,
+    AssemblerObservation,
+    AssemblerState,
+    Command,
+    DelivererObservation,
+)
+from trussim.envs.coverage_run import CoverageRun, initial_deployment, run_coverage
+from trussim.envs.ledger import PartLedger
+from trussim.errors import ConfigError
+from trussim.models.density import Density, target_density
+from trussim.models.truss import Truss
+
+#: Rounds at one instant before the world declares the robots livelocked.
+MAX_ROUNDS_PER_INSTANT = 200
+
+
+@dataclass(frozen=True)
+class KinematicConfig:
+    """A kinematic build. Every field has the default the CLI shows."""
+
+    assemblers: int = 4
+    deliverers: int = 4
+    assembly_time: float = 5.0  # T_a, seconds per part
+    speed: float = 1.0  # m/s, top speed of every robot
+    comm_range: float = 10.0  # metres
+    policy: str = "local-max"
+    dim: int = 2  # 2: ground robots (structure projected on z); 3: free-flying robots
+    max_time: float = 100_000.0  # s of simulated construction before giving up
+    coverage_steps: int = 3000  # ticks of the coverage controller at most
+    max_retries: int = 3  # new targets a deliverer tries before returning a part
+    order: str = "connected"  # build order: "connected" (from the grounded nodes) or "free"
+
+    def __post_init__(self) -> None:
+        checks = {
+            "assemblers": self.assemblers >= 1,
+            "deliverers": self.deliverers >= 1,
+            "assembly_time": np.isfinite(self.assembly_time) and self.assembly_time >= 0,
+            "speed": np.isfinite(self.speed) and self.speed > 0,
+            "comm_range": self.comm_range > 0,
+            "max_time": self.max_time > 0,
+            "coverage_steps": self.coverage_steps >= 0,
+            "max_retries": self.max_retries >= 0,
+        }
+        for name, ok in checks.items():
+            if not ok:
+                raise ConfigError(f"invalid {name} = {getattr(self, name)!r}: "
+                                  f"must be {'>= 1' if name in ('assemblers', 'deliverers') else 'positive'}")
+        if self.policy not in POLICIES:
+            raise ConfigError(f"unknown policy {self.policy!r}; choose one of "
+                              f"{', '.join(POLICIES)}")
+        if self.dim not in (2, 3):
+            raise ConfigError(f"dim must be 2 or 3, got {self.dim}")
+
+
+def depot_position(density: Density) -> np.ndarray:
+    """The depot sits at the middle of Q's front (low-y) edge, at ground level."""
+    site = density.site
+    p = site.lower.copy()
+    p[0] = 0.5 * (site.lower[0] + site.upper[0])
+    return p
+
+
+@dataclass
+class _Mover:
+    position: np.ndarray
+    goal: np.ndarray | None = None
+    travelled: float = 0.0
+
+    def arrived(self) -> bool:
+        return self.goal is None or bool(np.array_equal(self.position, self.goal))
+
+    def time_to_goal(self, speed: float) -> float:
+        if self.goal is None:
+            return np.inf
+        d = float(np.linalg.norm(self.goal - self.position))
+        return d / speed if d > 0 else np.inf
+
+    def advance(self, dt: float, speed: float) -> None:
+        if self.goal is None:
+            return
+        delta = self.goal - self.position
+        d = float(np.linalg.norm(delta))
+        if d == 0.0:
+            return
+        step = speed * dt
+        if step >= d * (1.0 - 1e-12):
+            self.position = self.goal.copy()
+            self.travelled += d
+        else:
+            self.position = self.position + delta * (step / d)
+            self.travelled += step
+
+
+@dataclass
+class KinematicResult:
+    """Everything a run folder holds, before it is written."""
+
+    summary: dict
+    events: list[dict]
+    trace: dict[str, np.ndarray]
+    timing: dict
+    coverage: CoverageRun
+    density: Density = field(repr=False)
+
+
+class KinematicWorld:
+    """One build of `truss` by point robots, deterministic given the Generator."""
+
+    def __init__(self, truss: Truss, config: KinematicConfig, rng: np.random.Generator,
+                 coverage_params: CoverageParams | None = None):
+        self.truss = truss
+        self.config = config
+        self.rng = rng
+        self.density = target_density(truss, config.dim)
+        params = coverage_params or CoverageParams(max_speed=config.speed)
+        self.coverage = EqualMassCoverage(self.density, config.assemblers, params)
+        self.rules = BuildRules(truss, config.order)
+        self.types = truss.part_types
+        self.depot = depot_position(self.density)
+        self.ledger = PartLedger(truss, self.types)
+
+    # -- observation building -------------------------------------------------------------
+    def _in_range(self, p: np.ndarray, others: np.ndarray) -> np.ndarray:
+        return np.flatnonzero(np.linalg.norm(others - p, axis=1) <= self.config.comm_range)
+
+    def run(self) -> KinematicResult:
+        wall0 = time.perf_counter()
+        cfg = self.config
+        na, nd = cfg.assemblers, cfg.deliverers
+        initial = initial_deployment(self.density.site, self.depot, na, self.rng)
+        coverage = run_coverage(self.coverage, initial, comm_range=cfg.comm_range,
+                                max_steps=cfg.coverage_steps)
+        wall_cov = time.perf_counter() - wall0
+        centres = coverage.final_positions.copy()
+        t0 = coverage.duration
+        seeds = self.rng.spawn(nd)
+        assemblers = [AssemblerAgent(i, self.truss, self.rules, self.coverage, centres[i])
+                      for i in range(na)]
+        deliverers = [DelivererAgent(j, self.density, self.types, self.depot, cfg.policy,
+                                     seeds[j], cfg.max_retries) for j in range(nd)]
+        a_move = [_Mover(centres[i].copy()) for i in range(na)]
+        d_move = [_Mover(self.depot.copy()) for _ in range(nd)]
+        a_held: list[str | None] = [None] * na
+        a_received: list[int | None] = [None] * na
+        a_placed: list[int | None] = [None] * na
+        a_busy_until = np.full(na, np.inf)
+        a_task: list[int | None] = [None] * na
+        inbox: list[list] = [[] for _ in range(na)]
+        # what each assembler announced at the end of coverage: its id and virtual centre
+        broadcasts = {i: a.broadcast(a_move[i].position) for i, a in enumerate(assemblers)}
+        ledger = self.ledger
+        events: list[dict] = []
+        trace_rows: list[dict] = []
+        H_final = cost(coverage.final_masses)
+        deviations: list[float] = []
+        initial_deviation: float | None = None
+        t = t0
+        reason = None
+
+        def positions(movers):
+            return np.array([m.position for m in movers]).reshape(len(movers), cfg.dim)
+
+        def record(now: float) -> None:
+            demand = np.array([a.demand() for a in assemblers], dtype=int)
+            trace_rows.append({
+                "t": now,
+                "positions": np.vstack([positions(a_move), positions(d_move)]),
+                "states": np.array([ASSEMBLER_CODES[a.state] for a in assemblers]
+                                   + [DELIVERER_CODES[d.state] for d in deliverers]),
+                "masses": np.array([a.mass for a in assemblers]),
+                "demand": demand.sum(axis=1),
+                "demand_by_type": demand,
+                "H": H_final,
+                "centres": centres,
+                "part_status": ledger.status.copy(),
+                "slot_placed": ledger.slot_placed.copy(),
+            })
+
+        def deviation() -> float:
+            totals = np.array([sum(a.demand()) for a in assemblers], dtype=float)
+            return float(np.abs(totals - totals.mean()).max())
+
+        def event(kind: str, **info) -> None:
+            ledger.check()
+            events.append({"t": round(t, 9), "event": kind, **info})
+
+        rounds_here = 0
+        while True:
+            # -- one synchronous round at time t ---------------------------------------
+            a_pos = positions(a_move)
+            a_cmds: list[Command] = []
+            for i, agent in enumerate(assemblers):
+                near = [broadcasts[j] for j in self._in_range(a_pos[i], a_pos)
+                        if j != i and j in broadcasts]
+                obs = AssemblerObservation(
+                    id=i, time=t, position=a_move[i].position.copy(),
+                    goal=None if a_move[i].goal is None else a_move[i].goal.copy(),
+                    arrived=a_move[i].arrived(), held=a_held[i], received_from=a_received[i],
+                    placed_slot=a_placed[i], inbox=tuple(inbox[i]), heard=tuple(near))
+                inbox[i] = []
+                a_received[i] = None
+                a_placed[i] = None
+                a_cmds.append(agent.step(obs))
+            before = [(a.state, d.state) for a, d in zip(assemblers, deliverers)]
+            for i, c in enumerate(a_cmds):
+                broadcasts[i] = c.broadcast
+            if initial_deviation is None:
+                initial_deviation = deviation()
+                record(t)
+            d_cmds: list[Command] = []
+            for j, agent in enumerate(deliverers):
+                p = d_move[j].position
+                near = [broadcasts[i] for i in self._in_range(p, a_pos)]
+                at_depot = bool(np.array_equal(p, self.depot))
+                obs = DelivererObservation(
+                    id=j, time=t, position=p.copy(),
+                    goal=None if d_move[j].goal is None else d_move[j].goal.copy(),
+                    arrived=d_move[j].arrived(), carrying=ledger.carried_type(j),
+                    at_depot=at_depot, depot_stock=ledger.stock() if at_depot else None,
+                    heard=tuple(near))
+                d_cmds.append(agent.step(obs))
+
+            changed = any(c.messages for c in d_cmds)
+            # -- the world carries the commands out --------------------------------------
+            for i, c in enumerate(a_cmds):
+                changed |= _set_goal(a_move[i], c.goal)
+            for j, c in enumerate(d_cmds):
+                changed |= _set_goal(d_move[j], c.goal)
+                for to, msg in c.messages:
+                    inbox[to].append(msg)
+            for j, c in enumerate(d_cmds):
+                if c.action == "pickup" and np.array_equal(d_move[j].position, self.depot):
+                    part = ledger.dispense(c.target, j)
+                    if part is not None:
+                        changed = True
+                        event("pickup", robot=f"deliverer{j}", part=part, type=c.target)
+                elif c.action == "return" and np.array_equal(d_move[j].position, self.depot):
+                    part = ledger.restock(j)
+                    changed = True
+                    event("return", robot=f"deliverer{j}", part=part)
+                elif c.action == "handover":
+                    i = int(c.target)
+                    part_type = ledger.carried_type(j)
+                    ac = a_cmds[i]
+                    if (ac.action == "accept" and part_type in (ac.target or ())
+                            and a_held[i] is None
+                            and np.array_equal(d_move[j].position, a_move[i].position)):
+                        part = ledger.hand_over(j, i)
+                        a_held[i] = part_type
+                        a_received[i] = j
+                        changed = True
+                        event("handover", robot=f"deliverer{j}", to=f"assembler{i}",
+                              part=part, type=part_type)
+                        deviations.append(deviation())
+            for i, c in enumerate(a_cmds):
+                if c.action == "place" and a_task[i] is None:
+                    a_task[i] = int(c.target)
+                    a_busy_until[i] = t + cfg.assembly_time
+                    changed = True
+                    event("assembling", robot=f"assembler{i}", slot=self.truss.slots[a_task[i]].key)
+            after = [(a.state, d.state) for a, d in zip(assemblers, deliverers)]
+            changed |= before != after
+
+            if ledger.all_placed():
+                reason = None
+                break
+            if changed:
+                rounds_here += 1
+                if rounds_here > MAX_ROUNDS_PER_INSTANT:
+                    reason = f"livelock: robots kept changing their minds at t = {t:.3f} s"
+                    break
+                continue
+            rounds_here = 0
+            # -- advance to the next arrival or assembly completion ----------------------
+            speed = cfg.speed
+            dt_move = min([m.time_to_goal(speed) for m in a_move + d_move], default=np.inf)
+            dt_done = float(a_busy_until.min()) - t
+            dt = min(dt_move, dt_done)
+            if not np.isfinite(dt):
+                stock = ledger.stock()
+                reason = ("stalled: no robot can move or finish a part "
+                          f"(depot stock {dict(zip(self.types, stock))}, "
+                          f"{ledger.placed_count()} of {ledger.total} placed)")
+                break
+            if t + dt - t0 > cfg.max_time:
+                reason = f"max-time: {cfg.max_time} s of construction reached"
+                break
+            for m in a_move + d_move:
+                m.advance(dt, speed)
+            t = t + dt
+            for i in range(na):
+                if a_busy_until[i] <= t + 1e-12:
+                    slot = a_task[i]
+                    part = ledger.place(i, slot)
+                    a_busy_until[i] = np.inf
+                    a_task[i] = None
+                    a_held[i] = None
+                    a_placed[i] = slot
+                    event("placed", robot=f"assembler{i}", part=part,
+                          slot=self.truss.slots[slot].key, type=self.rules.type_of[slot])
+            record(t)
+
+        record(t)
+        wall = time.perf_counter() - wall0
+        travel = [m.travelled for m in d_move]
+        summary = {
+            "completed": reason is None,
+            **({} if reason is None else {"reason": reason}),
+            "structure": self.truss.name,
+            "world": "kinematic",
+            "policy": cfg.policy,
+            "assemblers": na,
+            "deliverers": nd,
+            "construction_time": round(t - t0, 9),
+            "coverage_time": round(t0, 9),
+            "coverage_steps": coverage.steps,
+            "coverage_settled": bool(coverage.settled),
+            "final_cost": float(H_final),
+            "relative_spread": float(np.ptp(coverage.final_masses)
+                                     / coverage.final_masses.mean()),
+            "parts_required": ledger.total,
+            "parts_placed": ledger.placed_count(),
+            "parts_lost": ledger.lost_count(),
+            "deliveries": len(deviations),
+            "mean_delivery_travel": float(np.mean(travel)),
+            "initial_demand_deviation": float(initial_deviation or 0.0),
+            "max_demand_deviation": float(max(deviations, default=initial_deviation or 0.0)),
+        }
+        timing = {"wall_s": wall, "coverage_wall_s": wall_cov,
+                  "construction_wall_s": wall - wall_cov, "events": len(events)}
+        trace = _stack(trace_rows)
+        trace["coverage_positions"] = coverage.positions
+        trace["coverage_masses"] = coverage.masses
+        trace["coverage_cost"] = coverage.cost
+        trace["depot"] = self.depot
+        return KinematicResult(summary, events, trace, timing, coverage, self.density)
+
+
+def _set_goal(mover: _Mover, goal: np.ndarray | None) -> bool:
+    """Point the mover at a new goal; True if that changed anything."""
+    if goal is None:
+        changed = mover.goal is not None and not np.array_equal(mover.goal, mover.position)
+        mover.goal = None
+        return changed
+    goal = np.asarray(goal, dtype=float)
+    if mover.goal is not None and np.array_equal(mover.goal, goal):
+        return False
+    mover.goal = goal.copy()
+    return True
+
+
+def _stack(rows: list[dict]) -> dict[str, np.ndarray]:
+    keys = rows[0].keys()
+    return {k: np.array([r[k] for r in rows]) for k in keys}
