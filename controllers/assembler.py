@@ -47,6 +47,10 @@ class AssemblerAgent:
         self.neighbours: tuple[int, ...] = ()
         self.mass = 0.0
         self.own_placed: set[int] = set()
+        self._own_frozen: frozenset[int] = frozenset()
+        self._sources: tuple[frozenset[int], ...] = ()
+        self._broadcast_key: tuple | None = None
+        self._broadcast: AssemblerBroadcast | None = None
         self.known_placed: set[int] = set()
         self.promised: dict[int, str] = {}  # deliverer id -> part type on its way
         self.held: str | None = None
@@ -81,7 +85,29 @@ class AssemblerAgent:
             counts[self.rules.type_of[k]] += 1
         return counts
 
+    def _learn_placed(self, heard: tuple[AssemblerBroadcast, ...]) -> None:
+        """Own placements plus what the Voronoi neighbours say they placed."""
+        sources = tuple(b.placed for b in heard if b.id in self.neighbours)
+        if len(sources) == len(self._sources) and all(
+                a is b for a, b in zip(sources, self._sources, strict=True)):
+            return  # nothing new from the neighbours (they resend the same sets)
+        self._sources = sources
+        known = set(self.own_placed)
+        for placed in sources:
+            known |= placed
+        self.known_placed = known
+
     def broadcast(self, position: np.ndarray) -> AssemblerBroadcast:
+        """What it tells the others; rebuilt only when something in it changed."""
+        key = (self.state, self.held, tuple(sorted(self.promised.items())),
+               len(self.known_placed), tuple(np.asarray(position, dtype=float).tolist()))
+        if key == self._broadcast_key:
+            return self._broadcast
+        self._broadcast_key = key
+        self._broadcast = self._make_broadcast(position)
+        return self._broadcast
+
+    def _make_broadcast(self, position: np.ndarray) -> AssemblerBroadcast:
         raw = self.placeable_counts()
         reserved = self._reserved()
         waiting = self.state is AssemblerState.WAITING and self.held is None
@@ -90,7 +116,7 @@ class AssemblerAgent:
             state=self.state, mass=self.mass, demand=self.demand(),
             placeable=tuple(max(0, raw[u] - reserved[u]) for u in self.types),
             can_accept=tuple(u for u in self.types if waiting and raw[u] > 0),
-            neighbours=self.neighbours, placed=frozenset(self.own_placed))
+            neighbours=self.neighbours, placed=self._own_frozen)
 
     # -- the state machine ---------------------------------------------------------------
     def start(self, heard: tuple[AssemblerBroadcast, ...]) -> None:
@@ -126,15 +152,13 @@ class AssemblerAgent:
                 self.promised.pop(msg.sender, None)
             else:
                 self.promised[msg.sender] = msg.part_type
-        self.known_placed = set(self.own_placed)
-        for b in obs.heard:
-            if b.id in self.neighbours:
-                self.known_placed |= b.placed
+        self._learn_placed(obs.heard)
         if obs.received_from is not None:
             self.promised.pop(obs.received_from, None)
         if obs.placed_slot is not None:
             self.own_placed.add(obs.placed_slot)
             self.known_placed.add(obs.placed_slot)
+            self._own_frozen = frozenset(self.own_placed)
             self.held = None
             self.task = None
             self.state = AssemblerState.WAITING

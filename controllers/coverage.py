@@ -49,11 +49,11 @@ class CoverageObservation:
 class CoverageParams:
     """Gains of Eq. 7 and the settling rule. Defaults tuned on the built-in bridges."""
 
-    gain: float = 0.5  # k: the local log-product falls at about this rate (1/s) far out
+    gain: float = 2.0  # k: the local log-product falls at about this rate (1/s) far out
     lam: float = 0.1  # lambda, keeps the command finite where |J| = 0
     max_speed: float = 1.0  # m/s, the robot's top speed
     settle_speed: float = 1e-5  # m/s: below this a robot reports itself settled (stuck) ...
-    settle_imbalance: float = 0.01  # ... or when its local masses are all within this of 1
+    settle_imbalance: float = 0.02  # ... or when its local masses are all within this of 1
     dt: float = 0.1  # s, the control period the command will be held for
     #: discrete-time safeguard: a tick moves at most this fraction of the step that would
     #: maximise the robot's linearised local product (see `local_step_limit`); 1/2 because a
@@ -143,25 +143,26 @@ def local_step_limit(masses: np.ndarray, slopes: np.ndarray) -> float:
     """The step s > 0 maximising prod_k (M_k + s g_k): the root of sum_k g_k / (M_k + s g_k).
 
     `slopes` are g_k = dM_k/ds along the chosen direction. The sum falls monotonically in s,
-    so a safeguarded Newton iteration finds the root; without a falling mass it is inf.
+    so bisection safeguarded Newton finds the root; without a falling mass it is inf.
     """
-    falling = slopes < 0.0
-    if not falling.any():
+    m = [float(x) for x in masses]
+    g = [float(x) for x in slopes]
+    falling = [-mk / gk for mk, gk in zip(m, g, strict=True) if gk < 0.0]
+    if not falling:
         return float("inf")
-    s_max = float(np.min(-masses[falling] / slopes[falling]))
-    lo, hi = 0.0, s_max
-    s = 0.5 * s_max
+    lo, hi = 0.0, min(falling)
+    s = 0.5 * hi
     for _ in range(60):
-        den = masses + s * slopes
-        f = float((slopes / den).sum())
+        terms = [gk / (mk + s * gk) for mk, gk in zip(m, g, strict=True)]
+        f = sum(terms)
         if f > 0.0:
             lo = s
         else:
             hi = s
-        df = -float(((slopes / den) ** 2).sum())
+        df = -sum(t * t for t in terms)
         nxt = s - f / df if df < 0.0 else 0.5 * (lo + hi)
         s = nxt if lo < nxt < hi else 0.5 * (lo + hi)
-        if hi - lo < 1e-12 * s_max:
+        if hi - lo < 1e-12 * (hi + lo) or abs(f) < 1e-14:
             break
     return s
 

@@ -56,6 +56,7 @@ class DelivererAgent:
         self.retries = 0
         self.returning = False
         self.done = False
+        self._target_fresh = False  # a target sampled at the depot, not yet visited
 
     # -- decisions -----------------------------------------------------------------------
     def owner_of(self, q: np.ndarray, heard: dict[int, AssemblerBroadcast]) -> int | None:
@@ -87,14 +88,19 @@ class DelivererAgent:
                 return j
         return None
 
-    def choose_type(self, stock: tuple[int, ...], heard: dict[int, AssemblerBroadcast]
-                    ) -> str | None:
-        """The type in stock that the robots it last heard from can place (then: need)."""
+    def choose_type(self, stock: tuple[int, ...], candidates: tuple[int, ...],
+                    heard: dict[int, AssemblerBroadcast]) -> str | None:
+        """The part type to fetch: what the most demanding of its next target's candidates can
+        place now (then: what all the robots it heard can place, then: what they need)."""
         in_stock = [k for k, n in enumerate(stock) if n > 0]
         if not in_stock:
             return None
-        names = set(self.candidates) & set(heard) or set(heard)
-        sources = [heard[j] for j in sorted(names)]
+        for j in sorted((c for c in candidates if c in heard),
+                        key=lambda c: (-heard[c].total_demand, c)):
+            placeable = [heard[j].placeable[k] for k in in_stock]
+            if max(placeable) > 0:
+                return self.types[in_stock[int(np.argmax(placeable))]]
+        sources = [heard[j] for j in sorted(heard)]
         for score in (lambda b, k: b.placeable[k], lambda b, k: b.demand[k]):
             totals = [sum(score(b, k) for b in sources) for k in in_stock]
             if max(totals, default=0) > 0:
@@ -121,12 +127,18 @@ class DelivererAgent:
                 if obs.carrying is not None and self.returning:
                     action = "return"
                 elif obs.carrying is not None:
-                    self.target = self.density.sample(self.rng)
                     self.retries = 0
                     self.state = DelivererState.TO_TARGET
                 else:
                     self.returning = False
-                    part_type = self.choose_type(obs.depot_stock or (), heard)
+                    # Algorithm 1: t ~ phi_t; fetch what the robots around t can place now
+                    # (from what it hears here, else from what it heard last)
+                    if self.target is None or not self._target_fresh:
+                        self.target = self.density.sample(self.rng)
+                        self._target_fresh = True
+                    known = {**self.last_heard, **heard}
+                    part_type = self.choose_type(obs.depot_stock or (),
+                                                 self.candidates_at(self.target, known), known)
                     if part_type is None:
                         self.done = True
                         self.state = DelivererState.IDLE
@@ -134,6 +146,7 @@ class DelivererAgent:
                         action, target = "pickup", part_type
 
         if self.state is DelivererState.TO_TARGET and reached(obs, self.target):
+            self._target_fresh = False
             self.last_heard = heard
             self.candidates = self.candidates_at(self.target, heard)
             self.chosen = self.pick(obs.carrying, self.candidates, heard)

@@ -121,92 +121,162 @@ def polygon_area(verts: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
-def polygon_gaussian_mass(
-    verts: np.ndarray, centres: np.ndarray, weights: np.ndarray, sigma: float
-) -> float:
-    """Exact integral of sum_k w_k N(c_k, sigma^2 I) over a convex CCW polygon."""
-    if len(verts) < 3 or len(weights) == 0:
-        return 0.0
-    a = verts
-    b = np.roll(verts, -1, axis=0)
-    seg = b - a
-    length = np.linalg.norm(seg, axis=1)
-    keep = length > 1e-15
-    a, seg, length = a[keep], seg[keep], length[keep]
-    d = seg / length[:, None]
-    # per (edge, Gaussian), in units of sigma
-    rel = (a[:, None, :] - centres[None, :, :]) / sigma
-    h_signed = rel[..., 0] * d[:, None, 1] - rel[..., 1] * d[:, None, 0]
-    t_a = rel[..., 0] * d[:, None, 0] + rel[..., 1] * d[:, None, 1]
-    t_b = t_a + (length / sigma)[:, None]
+def _right_triangle_mass(h_signed: np.ndarray, t_a: np.ndarray, t_b: np.ndarray
+                         ) -> np.ndarray:
+    """Signed standard-normal mass of triangles (centre, A, B), in sigma units, where h is the
+    signed distance of the centre from line AB and t_a, t_b the positions of A, B along it."""
     h = np.abs(h_signed)
+    out = np.zeros_like(h)
     live = h > 1e-13
-    contrib = np.zeros_like(h)
     hl, ta, tb = h[live], t_a[live], t_b[live]
     w = (np.arctan(tb / hl) - np.arctan(ta / hl)) / (2.0 * np.pi)
     near = hl < _FAR
     if near.any():
         hn = hl[near]
         w[near] -= owens_t(hn, tb[near] / hn) - owens_t(hn, ta[near] / hn)
-    contrib[live] = np.sign(h_signed[live]) * w
-    return float(contrib.sum(axis=0) @ weights)
+    out[live] = np.sign(h_signed[live]) * w
+    return out
 
 
-def segment_moments(
-    a: np.ndarray, b: np.ndarray, centres: np.ndarray, weights: np.ndarray, sigma: float,
-    floor: float, origin: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per segment a[e] -> b[e] (2D): integral of phi(q)(q - origin) ds, and of phi ds.
-
-    Along a line a Gaussian is a 1D Gaussian times exp(-h^2 / 2 sigma^2), so both moments are
-    closed forms in erf and exp.
-    """
+def _pair_geometry(a: np.ndarray, b: np.ndarray, c: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per (segment a->b, centre c) pair: unit direction, length, foot position s0, h^2."""
     seg = b - a
-    length = np.linalg.norm(seg, axis=1)
+    length = np.sqrt((seg**2).sum(axis=1))
     d = seg / np.maximum(length, 1e-300)[:, None]
-    rel = centres[None, :, :] - a[:, None, :]  # (E, G, 2)
-    s0 = (rel * d[:, None, :]).sum(axis=2)
-    h2 = np.maximum((rel**2).sum(axis=2) - s0**2, 0.0)
-    amp = weights[None, :] / (2.0 * np.pi * sigma**2) * np.exp(-0.5 * h2 / sigma**2)
-    L = length[:, None]
-    i0 = amp * sigma * np.sqrt(2.0 * np.pi) * (ndtr((L - s0) / sigma) - ndtr(-s0 / sigma))
-    i1 = amp * sigma**2 * (np.exp(-0.5 * (s0 / sigma) ** 2) - np.exp(-0.5 * ((L - s0) / sigma) ** 2))
-    plain = i0.sum(axis=1) + floor * length
-    along = (s0 * i0).sum(axis=1) + i1.sum(axis=1) + floor * 0.5 * length**2
-    moment = (a - origin) * plain[:, None] + d * along[:, None]
-    return moment, plain
+    rel = c - a
+    s0 = (rel * d).sum(axis=1)
+    h2 = np.maximum((rel**2).sum(axis=1) - s0**2, 0.0)
+    return d, length, s0, h2
 
 
-def _slice_cell(
-    lower: np.ndarray, upper: np.ndarray, normals: np.ndarray, offsets: np.ndarray,
-    ids: np.ndarray, centres: np.ndarray, weights: np.ndarray, sigma: float, floor: float,
-    origin_xy: np.ndarray,
-) -> tuple[float, dict[int, tuple[np.ndarray, float]], np.ndarray]:
-    """Mass of one 2D region and, per neighbour face, its moment and plain integral."""
-    verts, labels = region_polygon(lower, upper, normals, offsets, ids)
-    if len(verts) < 3:
-        return 0.0, {}, verts
-    # Gaussians more than _FAR sigmas outside the region's bounding box put less than
-    # Phi(-_FAR) ~ 1e-15 of their weight in it or on its faces: leave them out
+@dataclass(frozen=True)
+class _Region:
+    """One convex region to integrate: Q's rectangle cut by half-planes, with its own
+    Gaussian weights (a 3D slice scales them by the Gaussians' z profile)."""
+
+    normals: np.ndarray
+    offsets: np.ndarray
+    ids: np.ndarray
+    origin: np.ndarray  # the robot's x-y position (face moments are about it)
+    weights: np.ndarray
+
+
+def _integrate_regions(lower: np.ndarray, upper: np.ndarray, regions: list[_Region],
+                       centres: np.ndarray, sigma: float, floor: float
+                       ) -> list[tuple[float, dict[int, tuple[np.ndarray, float]], np.ndarray]]:
+    """Mass and per-face (moment, plain integral) of many regions in one vectorised pass.
+
+    A region's pairs (edge x nearby Gaussian) form one contiguous block and every sum runs in
+    the same order whether a region is integrated alone or with others, so a robot computing
+    its own region gets bit-for-bit what a team computation gives it.
+    """
+    polys = [region_polygon(lower, upper, r.normals, r.offsets, r.ids) for r in regions]
     reach = _FAR * sigma
-    near = np.all((centres >= verts.min(axis=0) - reach) & (centres <= verts.max(axis=0) + reach),
-                  axis=1)
-    centres, weights = centres[near], weights[near]
-    mass = polygon_gaussian_mass(verts, centres, weights, sigma) + floor * polygon_area(verts)
-    faces: dict[int, tuple[np.ndarray, float]] = {}
-    lab = np.asarray(labels)
-    inner = np.flatnonzero(lab != _BOX_LABEL)
-    if inner.size:
-        nxt = (inner + 1) % len(verts)
-        moments, plain = segment_moments(verts[inner], verts[nxt], centres, weights, sigma,
-                                         floor, origin_xy)
-        for r, k in enumerate(inner):
-            key = int(lab[k])
+    pe, pk, pw, ea, eb, e_reg, e_lab = [], [], [], [], [], [], []
+    n_edges = 0
+    for r, (verts, labels) in enumerate(polys):
+        if len(verts) < 3:
+            continue
+        w = regions[r].weights
+        near = np.flatnonzero((w > 0.0) & np.all((centres >= verts.min(axis=0) - reach)
+                                                 & (centres <= verts.max(axis=0) + reach),
+                                                 axis=1))
+        m = len(verts)
+        ea.append(verts)
+        eb.append(np.roll(verts, -1, axis=0))
+        e_reg.append(np.full(m, r))
+        e_lab.append(labels)
+        pe.append(np.repeat(np.arange(n_edges, n_edges + m), near.size))
+        pk.append(np.tile(near, m))
+        pw.append(np.tile(w[near], m))
+        n_edges += m
+    out: list = [(0.0, {}, verts) for verts, _ in polys]
+    if not n_edges:
+        return out
+    ea_, eb_ = np.concatenate(ea), np.concatenate(eb)
+    e_reg_, e_lab_ = np.concatenate(e_reg), np.concatenate(e_lab)
+    pe_, pk_, pw_ = np.concatenate(pe), np.concatenate(pk), np.concatenate(pw)
+    a, b, c = ea_[pe_], eb_[pe_], centres[pk_]
+    d, length, s0, h2 = _pair_geometry(a, b, c)
+    # mass: each edge with each centre bounds a signed triangle (centre, A, B)
+    rel = (a - c) / sigma
+    h_signed = rel[:, 0] * d[:, 1] - rel[:, 1] * d[:, 0]
+    t_a = -s0 / sigma
+    tri = _right_triangle_mass(h_signed, t_a, t_a + length / sigma)
+    gauss = np.bincount(e_reg_[pe_], weights=pw_ * tri, minlength=len(regions))
+    # faces: closed-form line integrals along every edge shared with a neighbour
+    inner = e_lab_[pe_] != _BOX_LABEL
+    amp = pw_[inner] / (2.0 * np.pi * sigma**2) * np.exp(-0.5 * h2[inner] / sigma**2)
+    si, li = s0[inner], length[inner]
+    i0 = amp * sigma * np.sqrt(2.0 * np.pi) * (ndtr((li - si) / sigma) - ndtr(-si / sigma))
+    i1 = amp * sigma**2 * (np.exp(-0.5 * (si / sigma) ** 2)
+                           - np.exp(-0.5 * ((li - si) / sigma) ** 2))
+    edge_i0 = np.bincount(pe_[inner], weights=i0, minlength=n_edges)
+    edge_along = np.bincount(pe_[inner], weights=si * i0 + i1, minlength=n_edges)
+    for r, (verts, labels) in enumerate(polys):
+        if len(verts) < 3:
+            continue
+        mass = float(gauss[r]) + floor * polygon_area(verts)
+        faces: dict[int, tuple[np.ndarray, float]] = {}
+        for e in np.flatnonzero((e_reg_ == r) & (e_lab_ != _BOX_LABEL)):
+            seg = eb_[e] - ea_[e]
+            ell = float(np.sqrt(seg @ seg))
+            if ell <= 1e-15:
+                continue
+            direction = seg / ell
+            plain = float(edge_i0[e]) + floor * ell
+            along = float(edge_along[e]) + floor * 0.5 * ell**2
+            moment = (ea_[e] - regions[r].origin) * plain + direction * along
+            key = int(e_lab_[e])
             if key in faces:
-                faces[key] = (faces[key][0] + moments[r], faces[key][1] + plain[r])
+                faces[key] = (faces[key][0] + moment, faces[key][1] + plain)
             else:
-                faces[key] = (moments[r], float(plain[r]))
-    return mass, faces, verts
+                faces[key] = (moment, plain)
+        out[r] = (mass, faces, verts)
+    return out
+
+
+def polygon_gaussian_mass(verts: np.ndarray, centres: np.ndarray, weights: np.ndarray,
+                          sigma: float) -> float:
+    """Exact integral of sum_k w_k N(c_k, sigma^2 I) over a convex CCW polygon."""
+    if len(verts) < 3:
+        return 0.0
+    a = np.repeat(verts, len(centres), axis=0)
+    b = np.repeat(np.roll(verts, -1, axis=0), len(centres), axis=0)
+    c = np.tile(centres, (len(verts), 1))
+    d, length, s0, _ = _pair_geometry(a, b, c)
+    rel = (a - c) / sigma
+    h_signed = rel[:, 0] * d[:, 1] - rel[:, 1] * d[:, 0]
+    t_a = -s0 / sigma
+    tri = _right_triangle_mass(h_signed, t_a, t_a + length / sigma)
+    return float(tri @ np.tile(weights, len(verts)))
+
+
+def _bisectors(p: np.ndarray, ids: np.ndarray, others: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ids = np.asarray(ids, dtype=int).reshape(-1)
+    others = np.asarray(others, dtype=float).reshape(len(ids), -1)
+    diff = others - p
+    offsets = 0.5 * ((others**2).sum(axis=1) - p @ p)
+    return ids, diff, offsets
+
+
+def team_cells(density: Density, positions: np.ndarray, heard: list[np.ndarray]) -> list[Cell]:
+    """Every robot's own region, computed together for speed: robot i uses only its own
+    position and those of the robots it hears (`heard[i]`), exactly as `voronoi_cell`."""
+    positions = np.asarray(positions, dtype=float)
+    if density.dim == 3:
+        return [voronoi_cell(density, positions[i], ids, positions[ids])
+                for i, ids in enumerate(heard)]
+    site = density.site
+    parts = [_bisectors(positions[i], ids, positions[ids]) for i, ids in enumerate(heard)]
+    regions = [_Region(diff, offsets, ids, positions[i], density.weights)
+               for i, (ids, diff, offsets) in enumerate(parts)]
+    results = _integrate_regions(site.lower, site.upper, regions, density.centres,
+                                 density.sigma, density.floor)
+    return [_assemble(mass, faces, parts[i][1], parts[i][0], 2, verts)
+            for i, (mass, faces, verts) in enumerate(results)]
 
 
 def voronoi_cell(
@@ -215,15 +285,12 @@ def voronoi_cell(
 ) -> Cell:
     """Robot i's region V_i from its own position and the positions it heard (Eq. 2)."""
     p = np.asarray(position, dtype=float)
-    ids = np.asarray(neighbour_ids, dtype=int).reshape(-1)
-    others = np.asarray(neighbour_positions, dtype=float).reshape(-1, density.dim)
-    diff = others - p
-    offsets = 0.5 * ((others**2).sum(axis=1) - p @ p)
+    ids, diff, offsets = _bisectors(p, neighbour_ids, neighbour_positions)
     site = density.site
     if density.dim == 2:
-        mass, faces, verts = _slice_cell(
-            site.lower, site.upper, diff, offsets, ids, density.centres, density.weights,
-            density.sigma, density.floor, p)
+        ((mass, faces, verts),) = _integrate_regions(
+            site.lower, site.upper, [_Region(diff, offsets, ids, p, density.weights)],
+            density.centres, density.sigma, density.floor)
         return _assemble(mass, faces, diff, ids, dim=2, polygon=verts)
     return _voronoi_cell_3d(density, p, ids, diff, offsets)
 
@@ -248,15 +315,17 @@ def _voronoi_cell_3d(
     zs, zw = z_rule(site.lower[2], site.upper[2], sigma)
     cz = density.centres[:, 2]
     norm1 = 1.0 / (np.sqrt(2.0 * np.pi) * sigma)
+    normals = diff[:, :2]
+    regions = []
+    for z in zs:
+        w_slice = np.where(np.abs(cz - z) < _Z_CUTOFF * sigma,
+                           density.weights * norm1 * np.exp(-0.5 * ((cz - z) / sigma) ** 2), 0.0)
+        regions.append(_Region(normals, offsets - diff[:, 2] * z, ids, p[:2], w_slice))
+    results = _integrate_regions(site.lower[:2], site.upper[:2], regions, density.centres[:, :2],
+                                 sigma, density.floor)
     mass = 0.0
     faces: dict[int, np.ndarray] = {}
-    normals = diff[:, :2]
-    for z, wz in zip(zs, zw, strict=True):
-        near = np.abs(cz - z) < _Z_CUTOFF * sigma
-        w_slice = density.weights[near] * norm1 * np.exp(-0.5 * ((cz[near] - z) / sigma) ** 2)
-        m, slice_faces, _ = _slice_cell(
-            site.lower[:2], site.upper[:2], normals, offsets - diff[:, 2] * z, ids,
-            density.centres[near, :2], w_slice, sigma, density.floor, p[:2])
+    for z, wz, (m, slice_faces, _) in zip(zs, zw, results, strict=True):
         mass += wz * m
         for lab, (mom, i0) in slice_faces.items():
             vec = np.array([mom[0], mom[1], (z - p[2]) * i0]) * wz

@@ -18,7 +18,7 @@ from trussim.controllers.coverage import (
     Heard,
     cost,
 )
-from trussim.controllers.voronoi import Cell
+from trussim.controllers.voronoi import Cell, team_cells
 from trussim.errors import ConfigError
 from trussim.models.density import Site
 
@@ -90,11 +90,9 @@ def coverage_round(controller: EqualMassCoverage, positions: np.ndarray, comm_ra
                    ) -> tuple[list[Cell], np.ndarray, list[CoverageObservation]]:
     """Round one: each robot's region and normalised mass; the observations for round two."""
     heard_ids = within_range(positions, comm_range)
-    cells = []
-    for i, ids in enumerate(heard_ids):
-        obs = CoverageObservation(i, positions[i], tuple(Heard(int(j), positions[j], 0.0)
-                                                         for j in ids))
-        cells.append(controller.region(obs))
+    # each robot's region from the positions it hears; computed as one batch for speed, and
+    # bit-identical to each robot computing its own (controller.region)
+    cells = team_cells(controller.density, positions, heard_ids)
     masses = np.array([controller.mass(c) for c in cells])
     observations = [
         CoverageObservation(i, positions[i],

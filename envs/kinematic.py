@@ -142,10 +142,6 @@ class KinematicWorld:
         self.depot = depot_position(self.density)
         self.ledger = PartLedger(truss, self.types)
 
-    # -- observation building -------------------------------------------------------------
-    def _in_range(self, p: np.ndarray, others: np.ndarray) -> np.ndarray:
-        return np.flatnonzero(np.linalg.norm(others - p, axis=1) <= self.config.comm_range)
-
     def run(self) -> KinematicResult:
         wall0 = time.perf_counter()
         cfg = self.config
@@ -211,10 +207,13 @@ class KinematicWorld:
         while True:
             # -- one synchronous round at time t ---------------------------------------
             a_pos = positions(a_move)
+            d_pos = positions(d_move)
+            r = cfg.comm_range
+            aa = np.linalg.norm(a_pos[:, None, :] - a_pos[None, :, :], axis=2) <= r
+            da = np.linalg.norm(d_pos[:, None, :] - a_pos[None, :, :], axis=2) <= r
             a_cmds: list[Command] = []
             for i, agent in enumerate(assemblers):
-                near = [broadcasts[j] for j in self._in_range(a_pos[i], a_pos)
-                        if j != i and j in broadcasts]
+                near = [broadcasts[j] for j in np.flatnonzero(aa[i]) if j != i]
                 obs = AssemblerObservation(
                     id=i, time=t, position=a_move[i].position.copy(),
                     goal=None if a_move[i].goal is None else a_move[i].goal.copy(),
@@ -233,7 +232,7 @@ class KinematicWorld:
             d_cmds: list[Command] = []
             for j, agent in enumerate(deliverers):
                 p = d_move[j].position
-                near = [broadcasts[i] for i in self._in_range(p, a_pos)]
+                near = [broadcasts[i] for i in np.flatnonzero(da[j])]
                 at_depot = bool(np.array_equal(p, self.depot))
                 obs = DelivererObservation(
                     id=j, time=t, position=p.copy(),

@@ -6,14 +6,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from trussim.errors import TrussimError
+from trussim.errors import InternalError
 from trussim.models.truss import Truss
 
 DEPOT, CARRIED, HELD, PLACED, LOST = range(5)
 STATUS_NAMES = ("depot", "carried", "held", "placed", "lost")
 
 
-class ConservationError(TrussimError):
+class ConservationError(InternalError):
     """A part was lost or duplicated by the world (a bug, never bad input)."""
 
 

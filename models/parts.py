@@ -18,7 +18,7 @@ weld, not by the floor).
 
 Depot
 -----
-Straight spines (a wall along x, 0.75 m high) in front of the structure (negative y), each with
+Straight spines (static walls along x, 0.75 m high) in front of the structure (-y), each with
 two faces: ``north`` (+y side, towards the structure) and ``south``. Every part rests apart from
 the others at its own dispenser on its face, centred at the deliverer's carry height (0.68 m):
 
@@ -506,36 +506,30 @@ def _visual_geom(body: mujoco.MjsBody, **kwargs: object) -> mujoco.MjsGeom:
     return body.add_geom(contype=0, conaffinity=0, group=VISUAL_GROUP, density=0.0, **kwargs)
 
 
-def add_depot(spec: mujoco.MjSpec, layout: DepotLayout) -> dict[int, mujoco.MjsBody]:
-    """Add the spines (static bodies) with every dispenser's supports, tongue and site.
+def add_depot(spec: mujoco.MjSpec, layout: DepotLayout) -> None:
+    """Add the spines' walls, every dispenser's supports, tongue and site, as world geoms.
 
     Supports are ground-category geoms (robots and parts touch them); tongues are visual.
-    One static body per spine keeps the broad phase to a few boxes (mid-phase finds the pegs).
+    They are geoms of the world body, not of static child bodies: the broad phase boxes each
+    world geom on its own, but re-boxes a static body's geoms every step (25 us per 1000).
     """
-    bodies: dict[int, mujoco.MjsBody] = {}
+    world = spec.worldbody
     for spine in layout.spines:
-        body = spec.worldbody.add_body(
-            name=spine.name, pos=[(spine.x_min + spine.x_max) / 2.0, spine.y, 0.0]
-        )
         _static_geom(
-            body,
+            world,
             name=f"{spine.name}_wall",
             type=mujoco.mjtGeom.mjGEOM_BOX,
             size=[(spine.x_max - spine.x_min) / 2.0, WALL_THICKNESS / 2.0, WALL_HEIGHT / 2.0],
-            pos=[0.0, 0.0, WALL_HEIGHT / 2.0],
+            pos=[(spine.x_min + spine.x_max) / 2.0, spine.y, WALL_HEIGHT / 2.0],
             rgba=[0.45, 0.40, 0.35, 1.0],
         )
-        bodies[spine.index] = body
     link_peg_z = CARRY_HEIGHT - math.sqrt((LINK_RADIUS + LINK_PEG_RADIUS) ** 2 - LINK_PEG_W**2)
     rail_z = CARRY_HEIGHT - math.sqrt((HUB_RADIUS + HUB_RAIL_RADIUS) ** 2 - HUB_RAIL_W**2)
     wall_face = WALL_OFFSET - WALL_THICKNESS / 2.0
     for d in layout.dispensers:
-        body = bodies[d.spine]
-        origin = np.array(body.pos)
-        centre = d.rest.pos - origin
         u = np.array([d.inward[0], d.inward[1], 0.0])
         w = np.array([-u[1], u[0], 0.0])
-        ground = np.array([centre[0], centre[1], 0.0])
+        ground = np.array([d.rest.pos[0], d.rest.pos[1], 0.0])
 
         def at(a: float, b: float, z: float, o=ground, u=u, w=w) -> np.ndarray:
             """A point in the dispenser frame: a along inward, b to its left, z up."""
@@ -545,7 +539,7 @@ def add_depot(spec: mujoco.MjSpec, layout: DepotLayout) -> dict[int, mujoco.MjsB
             pegs = itertools.product(LINK_PEG_U, (-LINK_PEG_W, LINK_PEG_W))
             for i, (a, b) in enumerate(pegs):
                 _static_geom(
-                    body,
+                    world,
                     name=f"{d.name}_peg{i}",
                     type=mujoco.mjtGeom.mjGEOM_SPHERE,
                     size=[LINK_PEG_RADIUS, 0.0, 0.0],
@@ -556,7 +550,7 @@ def add_depot(spec: mujoco.MjSpec, layout: DepotLayout) -> dict[int, mujoco.MjsB
         else:
             for i, b in enumerate((-HUB_RAIL_W, HUB_RAIL_W)):
                 _static_geom(
-                    body,
+                    world,
                     name=f"{d.name}_rail{i}",
                     type=mujoco.mjtGeom.mjGEOM_CAPSULE,
                     size=[HUB_RAIL_RADIUS, 0.0, 0.0],
@@ -565,21 +559,19 @@ def add_depot(spec: mujoco.MjSpec, layout: DepotLayout) -> dict[int, mujoco.MjsB
                 )
             tongue_z, tongue_half = rail_z - 0.002, 0.002
         start = TONGUE_START[d.is_link]
-        mid = at((start + wall_face) / 2.0, 0.0, tongue_z)
         _visual_geom(
-            body,
+            world,
             name=f"{d.name}_tongue",
             type=mujoco.mjtGeom.mjGEOM_BOX,
             size=[(wall_face - start) / 2.0, 0.006, tongue_half],
-            pos=mid.tolist(),
+            pos=at((start + wall_face) / 2.0, 0.0, tongue_z).tolist(),
             quat=yaw_quat(math.atan2(u[1], u[0])).tolist(),
             rgba=[0.55, 0.50, 0.45, 1.0],
         )
-        body.add_site(
+        world.add_site(
             name=d.name,
-            pos=centre.tolist(),
+            pos=d.rest.pos.tolist(),
             quat=d.rest.quat.tolist(),
             size=[0.01, 0.0, 0.0],
             group=SITE_GROUP,
         )
-    return bodies

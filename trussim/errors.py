@@ -15,3 +15,7 @@ class ConfigError(TrussimError):
 
 class SceneError(TrussimError):
     """An MJCF scene or robot model cannot be built as asked."""
+
+
+class InternalError(TrussimError):
+    """A broken invariant inside trussim (a bug, never bad input): reported, not excused."""

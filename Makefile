@@ -1,0 +1,34 @@
+# Two commands for a new user: `make demo` (the default build) and `make test` (what CI runs).
+# Each creates .venv and installs trussim into it first if needed.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+export OPENBLAS_NUM_THREADS := 1
+export MUJOCO_GL ?= egl
+
+.PHONY: demo test lint bench clean
+
+$(STAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/trussim build a-bridge-3d --world kinematic --assemblers 4 --deliverers 4 \
+		--seed 0 --out runs/demo
+	$(BIN)/trussim partition a-bridge-3d --robots 4 --seed 0 --plot runs/demo-partition.png
+	@echo "outputs: runs/demo/ (summary.json, events.jsonl, trace.npz, ...) and runs/demo-partition.png"
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+bench: $(STAMP)
+	$(BIN)/trussim bench
+
+clean:
+	rm -rf runs build dist *.egg-info
