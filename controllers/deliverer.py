@@ -79,10 +79,11 @@ class DelivererAgent:
     def pick(self, part_type: str, candidates: tuple[int, ...],
              heard: dict[int, AssemblerBroadcast], exclude: frozenset[int] = frozenset()
              ) -> int | None:
-        """Largest demanding mass first (ties: lower id) among those that can place the part."""
+        """Largest demanding mass for this part's type first (then in total, then the lower
+        id), among the candidates that can place the part now."""
         u = self.types.index(part_type)
         ranked = sorted((j for j in candidates if j in heard and j not in exclude),
-                        key=lambda j: (-heard[j].total_demand, j))
+                        key=lambda j: (-heard[j].demand[u], -heard[j].total_demand, j))
         for j in ranked:
             if heard[j].placeable[u] > 0:
                 return j
@@ -90,16 +91,21 @@ class DelivererAgent:
 
     def choose_type(self, stock: tuple[int, ...], candidates: tuple[int, ...],
                     heard: dict[int, AssemblerBroadcast]) -> str | None:
-        """The part type to fetch: what the most demanding of its next target's candidates can
-        place now (then: what all the robots it heard can place, then: what they need)."""
+        """The part type to fetch: the largest per-type demanding mass among its next target's
+        candidates that they can place now (then: what all the robots it heard can place,
+        then: what they need)."""
         in_stock = [k for k, n in enumerate(stock) if n > 0]
         if not in_stock:
             return None
-        for j in sorted((c for c in candidates if c in heard),
-                        key=lambda c: (-heard[c].total_demand, c)):
-            placeable = [heard[j].placeable[k] for k in in_stock]
-            if max(placeable) > 0:
-                return self.types[in_stock[int(np.argmax(placeable))]]
+        best = None
+        for j in sorted(c for c in candidates if c in heard):
+            for k in in_stock:
+                if heard[j].placeable[k] > 0:
+                    key = (heard[j].demand[k], heard[j].total_demand)
+                    if best is None or key > best[0]:
+                        best = (key, k)
+        if best is not None:
+            return self.types[best[1]]
         sources = [heard[j] for j in sorted(heard)]
         for score in (lambda b, k: b.placeable[k], lambda b, k: b.demand[k]):
             totals = [sum(score(b, k) for b in sources) for k in in_stock]

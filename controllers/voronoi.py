@@ -256,7 +256,7 @@ def polygon_gaussian_mass(verts: np.ndarray, centres: np.ndarray, weights: np.nd
 def _bisectors(p: np.ndarray, ids: np.ndarray, others: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ids = np.asarray(ids, dtype=int).reshape(-1)
-    others = np.asarray(others, dtype=float).reshape(len(ids), -1)
+    others = np.asarray(others, dtype=float).reshape(len(ids), p.size)
     diff = others - p
     offsets = 0.5 * ((others**2).sum(axis=1) - p @ p)
     return ids, diff, offsets

@@ -35,6 +35,11 @@ def versions() -> dict[str, str]:
 def check_out_dir(out: str | os.PathLike) -> Path:
     """Refuse a target that exists and is not an earlier run folder (nothing is written)."""
     path = Path(out)
+    ancestor = path.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if ancestor.exists() and not ancestor.is_dir():
+        raise ConfigError(f"--out {path}: {ancestor} is a file, not a folder")
     if path.exists():
         if not path.is_dir():
             raise ConfigError(f"--out {path}: exists and is not a folder")
@@ -52,6 +57,7 @@ def write_run_folder(out: str | os.PathLike, writer: Callable[[Path], None]) -> 
     """Call writer(tmp) to fill a temporary folder, then move it to `out` in one step."""
     target = check_out_dir(out)
     parent = target.resolve().parent
+    created = [p for p in (parent, *parent.parents) if not p.exists()]
     parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=parent))
     try:
@@ -66,6 +72,11 @@ def write_run_folder(out: str | os.PathLike, writer: Callable[[Path], None]) -> 
             shutil.rmtree(old, ignore_errors=True)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
+        for folder in created:  # innermost first: leave no empty folders of ours behind
+            try:
+                folder.rmdir()
+            except OSError:
+                break
         raise
     return target
 

@@ -251,6 +251,29 @@ class WeldPool:
         """
         return self._set(data, eq_id, self._body(body1), self._body(body2), relpos, relquat)
 
+    def attach_at_site(
+        self,
+        data: mujoco.MjData,
+        site: int | str,
+        body2: int | str,
+        eq_id: int | None = None,
+    ) -> int:
+        """Weld body2's origin onto a holder site (grasp_site, carry_site), keeping its
+        current orientation relative to the site's body; the weld id.
+
+        The part's centre snaps by its gate distance onto the site, so a part lifted off a
+        support does not stay pressed into it (a weld at the resting pose keeps the contact
+        penetration and drags the support's friction along).
+        """
+        model = self.model
+        site_id = model.site(site).id if isinstance(site, str) else int(site)
+        b1, b2 = int(model.site_bodyid[site_id]), self._body(body2)
+        mujoco.mj_kinematics(model, data)
+        frame1 = Pose.of_body(data, b1)
+        site_pos = Pose.of_site(data, site_id).relative_to(frame1).pos
+        rel = Pose.of_body(data, b2).relative_to(frame1)
+        return self._set(data, eq_id, b1, b2, site_pos, rel.quat)
+
     def release(self, data: mujoco.MjData, eq_id: int) -> None:
         """Switch a weld off (its targets stay as they are until it is reused)."""
         i = self._check(eq_id)

@@ -20,21 +20,22 @@ Depot
 -----
 Straight spines (static walls along x, 0.75 m high) in front of the structure (-y), each with
 two faces: ``north`` (+y side, towards the structure) and ``south``. Every part rests apart from
-the others at its own dispenser on its face, centred at the deliverer's carry height (0.68 m):
+the others at its own dispenser on its face, centred 2 mm below the deliverer's carry height:
 
-* a link on four pegs (two V pairs) with its axis along ``inward`` (the horizontal unit vector
-  from the robot's side towards the wall); the deliverer docks heading along ``inward`` and
-  drives straight in (the link passes between its fork posts, the tray passes under the pegs);
+* a link on four sphere pegs (two V pairs) with its axis along ``inward`` (the horizontal unit
+  vector from the robot's side towards the wall); the deliverer docks heading along ``inward``
+  and drives straight in (the link passes between its fork posts, the tray under the pegs);
 * a hub on two rails along ``inward``; the deliverer docks sideways (its left, +y, towards the
   wall) because its fork posts, 5 cm apart, are narrower than the hub.
 
 A dispenser gives the part's rest pose, the deliverer ``dock`` pose (base x, y, yaw: carry_site
-on the part's centre) and a ``staging`` pose with the same yaw, :data:`STAGING_DISTANCE` back
-along ``-inward``, clear of the depot: drive from staging to dock in a straight line, weld,
-drive back out. Spacing keeps a docked deliverer (tray 0.44 x 0.14 m at 0.62-0.64 m, fork posts
-at 0.64-0.70 m) off every neighbouring part: 0.10 m between links, 0.13 m between hubs (the
-posts of a sideways deliverer fall between the hubs at 0.13 and 0.26 m), 0.30 m where a face
-changes part type.
+2 mm above the part's centre) and a ``staging`` pose with the same yaw,
+:data:`STAGING_DISTANCE` back along ``-inward``, clear of the depot: drive from staging to dock
+in a straight line, weld the part onto the carry_site, drive back out.
+
+Spacing keeps a docked deliverer (tray 0.44 x 0.14 m at 0.62-0.64 m, fork posts at 0.64-0.70 m)
+off every neighbouring part: 0.10 m between links, 0.13 m between hubs (the posts of a sideways
+deliverer fall between the hubs at 0.13 and 0.26 m), 0.30 m where a face changes part type.
 """
 
 from __future__ import annotations
@@ -73,6 +74,11 @@ LINK_PALETTE = ((0.72, 0.76, 0.82, 1.0), (0.85, 0.70, 0.35, 1.0), (0.50, 0.75, 0
 HUB_MESH = "hub_icosphere"
 
 CARRY_HEIGHT = DELIVERER.carry_height
+REST_DROP = 0.002
+"""A dispensed part's centre rests this far below the docked carry_site (m), so a part welded
+onto the site (:meth:`trussim.envs.welds.WeldPool.attach_at_site`) lifts clear of its
+supports instead of staying pressed into them."""
+REST_HEIGHT = CARRY_HEIGHT - REST_DROP
 WALL_OFFSET = 0.38
 """Distance from a dispensed part's centre to the spine's mid-plane (m): a docked chassis
 (radius 0.3) clears the wall face by 5.5 cm."""
@@ -371,7 +377,7 @@ class Dispenser:
     inward: tuple[float, float]
     """Horizontal unit vector towards the wall; the deliverer docks moving along it."""
     dock: tuple[float, float, float]
-    """Deliverer base (x, y, yaw) with carry_site on the part's centre."""
+    """Deliverer base (x, y, yaw) with carry_site REST_DROP above the part's centre."""
     staging: tuple[float, float, float]
     """Same yaw, STAGING_DISTANCE back along -inward: clear of the depot."""
 
@@ -481,7 +487,7 @@ def depot_layout(truss: Truss, *, max_face_length: float = MAX_FACE_LENGTH) -> D
                 is_link=part.is_link,
                 spine=spine,
                 face="north" if side == 0 else "south",
-                rest=Pose([x, y, CARRY_HEIGHT], rest_quat),
+                rest=Pose([x, y, REST_HEIGHT], rest_quat),
                 inward=inward,
                 dock=(x, y, yaw),
                 staging=(x - back * inward[0], y - back * inward[1], yaw),
@@ -523,8 +529,8 @@ def add_depot(spec: mujoco.MjSpec, layout: DepotLayout) -> None:
             pos=[(spine.x_min + spine.x_max) / 2.0, spine.y, WALL_HEIGHT / 2.0],
             rgba=[0.45, 0.40, 0.35, 1.0],
         )
-    link_peg_z = CARRY_HEIGHT - math.sqrt((LINK_RADIUS + LINK_PEG_RADIUS) ** 2 - LINK_PEG_W**2)
-    rail_z = CARRY_HEIGHT - math.sqrt((HUB_RADIUS + HUB_RAIL_RADIUS) ** 2 - HUB_RAIL_W**2)
+    link_peg_z = REST_HEIGHT - math.sqrt((LINK_RADIUS + LINK_PEG_RADIUS) ** 2 - LINK_PEG_W**2)
+    rail_z = REST_HEIGHT - math.sqrt((HUB_RADIUS + HUB_RAIL_RADIUS) ** 2 - HUB_RAIL_W**2)
     wall_face = WALL_OFFSET - WALL_THICKNESS / 2.0
     for d in layout.dispensers:
         u = np.array([d.inward[0], d.inward[1], 0.0])

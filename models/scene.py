@@ -24,17 +24,21 @@ each other: welded links and hubs meet at the hub surface and are held by welds,
 passing each other in the air do not jam. OR ``BIT_PARTS`` into a part's
 ``geom_conaffinity`` to let it touch other parts.
 
-Weld scheme (all ``active="false"``, stiff: solref 0.004 1, solimp 0.99 0.999 0.001; generic:
+Weld scheme (all ``active="false"``, stiff: solref 0.004 1, solimp 0.9999 0.9999; generic:
 ``eq_obj1id``, ``eq_obj2id`` and ``eq_data`` are repointed at runtime by
 :class:`trussim.envs.welds.WeldPool`):
 
 * ``weld_<part>`` (one per part, :attr:`WeldIndex.parts`): holds a placed part in the
-  structure; body2 is the part, body1 the world (grounded, or every placed part: cheapest)
-  or the neighbour it is fixed to (a spanning tree of the structure);
+  structure; body2 is the part, body1 the world or a neighbour part;
 * ``weld_assembler<i>_hand`` (body1 the hand) and ``weld_deliverer<i>_cradle`` (body1 the
   cradle): the part a robot holds, as body2;
 * ``weld_spare_<k>`` (as many as there are edges, :attr:`WeldIndex.spares`): free for a second
-  weld per link (closing the structure's loops) or anything else.
+  weld per link or anything else.
+
+Measured on a-bridge-3d with every part at its designed pose (4 + 4 robots, 2 s): every part
+welded to the world holds to 0.001 mm and sleeps (about 6k steps/s); part-to-part welds must
+close the loops (each link welded to both hubs, grounded hubs to the world: 360 welds, 0.04 mm,
+about 1.5k steps/s); a spanning tree of part-to-part welds alone collapses (metres).
 
 Compile-time targets (world or a part) are placeholders: read obj ids from the model.
 """
@@ -52,6 +56,8 @@ import numpy as np
 
 from trussim.errors import SceneError
 from trussim.models.parts import (
+    FRONT_GAP,
+    STAGING_DISTANCE,
     STRUCTURE_Z_OFFSET,
     DepotLayout,
     Pose,
@@ -77,12 +83,13 @@ from trussim.models.robots import (
 from trussim.models.truss import Truss
 
 WELD_SOLREF = (0.004, 1.0)
-WELD_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
+WELD_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
+"""Impedance 0.9999 throughout: with 0.99 0.999 0.001 a 0.5 m horizontal link cantilevered
+from a world-welded hub sags 1.6 mm (3.1 mm at 45 degrees, 2 mm in the loop-welded bridge);
+with 0.9999 it is 0.11 mm (0.18 mm, 0.04 mm). The time constant is the 2 * dt minimum."""
 ROBOT_SPACING = 1.0
 ASSEMBLER_STANDOFF = 0.7
 """Default assembler row: this far in front (-y) of the structure (m)."""
-DELIVERER_ROW_GAP = 0.9
-"""Default deliverer row: this far behind the assembler row, towards the depot (m)."""
 
 Pose2D = tuple[float, float, float]
 
@@ -96,11 +103,13 @@ class SpawnPoses:
 
     @classmethod
     def default(cls, truss: Truss, n_assemblers: int, n_deliverers: int) -> SpawnPoses:
-        """Assemblers in a row in front of the structure facing it; deliverers in a row
-        between them and the depot, facing the depot; 1 m apart, centred on the structure."""
+        """Assemblers in a row in front of the structure, facing it; deliverers on the
+        staging line of the depot's first face, facing the depot; 1 m apart, centred on the
+        structure."""
         cx = float((truss.nodes[:, 0].min() + truss.nodes[:, 0].max()) / 2.0)
-        y_asm = float(truss.nodes[:, 1].min()) - ASSEMBLER_STANDOFF
-        y_dlv = y_asm - DELIVERER_ROW_GAP
+        y_min = float(truss.nodes[:, 1].min())
+        y_asm = y_min - ASSEMBLER_STANDOFF
+        y_dlv = y_min - FRONT_GAP + STAGING_DISTANCE
 
         def row(n: int, y: float, yaw: float) -> tuple[Pose2D, ...]:
             return tuple((cx + (i - (n - 1) / 2.0) * ROBOT_SPACING, y, yaw) for i in range(n))

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from trussim.envs.kinematic import KinematicConfig
-from trussim.models.truss import load_structure
 
 from trussim.cli import main
+from trussim.envs.kinematic import KinematicConfig
+from trussim.models.truss import builtin_names, load_structure
 
 BUILTINS = ("a-bridge", "a-bridge-3d", "m-bridge", "m-bridge-3d")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -73,8 +73,8 @@ def test_structures_lists_builtins_with_counts():
     code, out, err = run_cli("structures")
     assert code == 0, err
     rows = {line.split()[0]: line.split() for line in out.splitlines() if line.strip()}
-    assert set(rows) == set(BUILTINS)
-    for name in BUILTINS:
+    assert set(rows) == set(builtin_names()) >= set(BUILTINS)
+    for name in rows:
         truss = load_structure(name)
         fields = rows[name]
         assert fields[fields.index("nodes") - 1] == str(len(truss.nodes))
@@ -89,7 +89,7 @@ def test_console_script_entry_point(tmp_path):
     proc = subprocess.run([str(script), "structures"], cwd=tmp_path, capture_output=True,
                           text=True, timeout=120, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
     assert proc.returncode == 0, proc.stderr
-    assert {line.split()[0] for line in proc.stdout.splitlines()} == set(BUILTINS)
+    assert {line.split()[0] for line in proc.stdout.splitlines()} >= set(BUILTINS)
     proc = subprocess.run([str(script), "build", "--assemblers", "0"], cwd=tmp_path,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
@@ -165,7 +165,7 @@ def test_build_json_summary(small_build):
     code, stdout, stderr, _ = small_build
     assert code == 0, stderr
     summary = one_json_object(stdout)
-    assert SUMMARY_KEYS <= set(summary)
+    assert set(summary) >= SUMMARY_KEYS
     slots = len(load_structure("a-bridge").slots)
     assert summary["completed"] is True
     assert "reason" not in summary
@@ -334,8 +334,6 @@ def test_bad_flag_exit_2_nothing_written(tmp_path, case):
     assert listing(tmp_path) == []
 
 
-@pytest.mark.xfail(strict=True, reason="trussim/cli.py _Parser does not override error(): "
-                   "argparse prints the whole usage block before the error line")
 @pytest.mark.parametrize("case", sorted(BAD_FLAGS))
 def test_bad_flag_one_error_line(tmp_path, case):
     flags, name = BAD_FLAGS[case]
@@ -362,9 +360,6 @@ def test_out_is_a_file(tmp_path):
     assert listing(tmp_path) == ["file"]
 
 
-@pytest.mark.xfail(strict=True, reason="--out below a regular file: check_out_dir accepts it, the "
-                   "whole build runs, then write_run_folder's mkdir raises FileExistsError "
-                   "(traceback, exit 1) instead of exit 2 up front")
 def test_out_below_a_file(tmp_path):
     (tmp_path / "file").write_text("x")
     code, out, err = run_cli(*SMALL_BUILD, "--out", tmp_path / "file" / "run", "--json")
@@ -384,9 +379,6 @@ def test_assembly_time_zero_is_allowed(tmp_path):
     assert one_json_object(out)["completed"] is True
 
 
-@pytest.mark.xfail(strict=True, reason="trussim/cli.py _non_negative_float accepts only the "
-                   "spellings '0' and '0.0'; '0.00', '0e0' and '-0' are refused as "
-                   "'expected a positive finite number'")
 @pytest.mark.parametrize("zero", ["0.00", "0e0"])
 def test_assembly_time_zero_any_spelling(zero):
     code, _, err = run_cli(*SMALL_BUILD, "--assembly-time", zero, "--out", "run", "--json")

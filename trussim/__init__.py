@@ -6,7 +6,13 @@ and in MuJoCo.
 """
 
 __version__ = "0.1.0"
-
-from trussim.api import build, partition  # noqa: E402
-
 __all__ = ["__version__", "build", "partition"]
+
+
+def __getattr__(name: str):
+    # lazy, so that importing one subpackage (the controllers, say) loads nothing else
+    if name in ("build", "partition"):
+        from trussim import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'trussim' has no attribute {name!r}")

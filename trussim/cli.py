@@ -15,7 +15,19 @@ EXIT_OK, EXIT_INCOMPLETE, EXIT_BAD_INPUT = 0, 1, 2
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse that exits with code 2 and one line naming the bad flag (its default)."""
+    """argparse that exits with code 2 and one line naming the bad flag and its default."""
+
+    def error(self, message: str):  # type: ignore[override]
+        default = self._default_for(message)
+        hint = f" (default: {default})" if default is not None else ""
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}{hint}; see --help\n")
+
+    def _default_for(self, message: str):
+        for action in self._actions:
+            for flag in action.option_strings:
+                if f"argument {flag}" in message and action.default not in (None, False):
+                    return action.default
+        return None
 
 
 def _positive_int(text: str) -> int:
@@ -50,9 +62,13 @@ def _positive_float(text: str) -> float:
 
 
 def _non_negative_float(text: str) -> float:
-    if text.strip() in ("0", "0.0"):
-        return 0.0
-    return _positive_float(text)
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not 0.0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text}")
+    return abs(value)
 
 
 def make_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,156 @@
+"""State machines and the decisions of single robots, from hand-built Observations."""
+
+import numpy as np
+import pytest
+
+from trussim.controllers.assembler import AssemblerAgent
+from trussim.controllers.construction import BuildRules, slot_owners
+from trussim.controllers.coverage import EqualMassCoverage
+from trussim.controllers.deliverer import DelivererAgent
+from trussim.controllers.messages import (
+    AssemblerBroadcast,
+    AssemblerObservation,
+    AssemblerState,
+    DelivererObservation,
+    DelivererState,
+    Promise,
+)
+from trussim.errors import ConfigError
+from trussim.models.density import target_density
+from trussim.models.truss import load_structure
+
+TYPES = ("connector", "diagonal", "side")
+
+
+def bc(i, centre, demand, placeable, neighbours, state=AssemblerState.WAITING, accept=None):
+    return AssemblerBroadcast(
+        id=i, position=np.asarray(centre, float), centre=np.asarray(centre, float),
+        state=state, mass=1.0, demand=demand, placeable=placeable,
+        can_accept=TYPES if accept is None else accept, neighbours=neighbours,
+        placed=frozenset())
+
+
+@pytest.fixture(scope="module")
+def truss():
+    return load_structure("a-bridge")
+
+
+def test_build_rules(truss):
+    rules = BuildRules(truss)
+    node_slot = {s.nodes[0]: k for k, s in enumerate(truss.slots) if len(s.nodes) == 1}
+    g = truss.grounded[0]
+    assert rules.placeable(node_slot[g], set())
+    inner = next(n for n in range(len(truss.nodes)) if n not in truss.grounded)
+    assert not rules.placeable(node_slot[inner], set())
+    edge = next(k for k, s in enumerate(truss.slots) if len(s.nodes) == 2 and g in s.nodes)
+    assert not rules.placeable(edge, set())
+    assert rules.placeable(edge, {node_slot[g]})
+    other = next(n for n in truss.slots[edge].nodes if n != g)
+    assert rules.placeable(node_slot[other], {node_slot[g], edge})
+    assert not rules.placeable(node_slot[g], {node_slot[g]})  # already placed
+    free = BuildRules(truss, "free")
+    assert free.placeable(node_slot[inner], set())
+    with pytest.raises(ConfigError, match="connected, free"):
+        BuildRules(truss, "sideways")
+
+
+def test_slot_owners_tie_goes_to_the_lower_id(truss):
+    # two centres mirrored about x = 4: slots on x = 4 are equidistant
+    owners = slot_owners(truss, 2, 1, np.array([3.0, 3.0]), [(0, np.array([5.0, 3.0]))])
+    on_axis = [k for k, s in enumerate(truss.slots) if abs(s.position[0] - 4.0) < 1e-12]
+    assert on_axis and all(owners[k] == 0 for k in on_axis)
+    left = [k for k, s in enumerate(truss.slots) if s.position[0] < 3.9]
+    assert all(owners[k] == 1 for k in left)
+
+
+def make_deliverer(truss, policy="local-max", seed=0):
+    density = target_density(truss)
+    return DelivererAgent(0, density, truss.part_types, np.zeros(2), policy,
+                          np.random.default_rng(seed))
+
+
+def test_local_max_chooses_among_owner_and_its_neighbours_only(truss):
+    d = make_deliverer(truss)
+    heard = {
+        0: bc(0, [0, 0], (3, 3, 3), (1, 1, 1), (1,)),
+        1: bc(1, [2, 0], (5, 5, 5), (1, 1, 1), (0, 2)),
+        2: bc(2, [4, 0], (9, 9, 9), (1, 1, 1), (1, 3)),
+        3: bc(3, [6, 0], (20, 20, 20), (1, 1, 1), (2,)),  # the global max: not a candidate
+    }
+    cands = d.candidates_at(np.array([0.2, 0.1]), heard)  # owner 0, neighbour 1
+    assert cands == (0, 1)
+    assert d.pick("side", cands, heard) == 1
+    cands = d.candidates_at(np.array([2.1, 0.0]), heard)  # owner 1: neighbours 0, 2
+    assert d.pick("side", cands, heard) == 2
+    # a candidate that cannot place the part is passed over for the next by demand
+    heard[2] = bc(2, [4, 0], (9, 9, 9), (1, 1, 0), (1, 3))
+    assert d.pick("side", cands, heard) == 1
+    assert d.pick("side", cands, heard, exclude=frozenset({1})) == 0
+
+
+def test_probabilistic_asks_the_owner_only(truss):
+    d = make_deliverer(truss, "probabilistic")
+    heard = {0: bc(0, [0, 0], (1, 1, 1), (1, 1, 1), (1,)),
+             1: bc(1, [2, 0], (9, 9, 9), (1, 1, 1), (0,))}
+    assert d.candidates_at(np.array([0.1, 0.0]), heard) == (0,)
+    assert d.pick("side", (0,), heard) == 0
+    with pytest.raises(ConfigError, match="local-max, probabilistic"):
+        make_deliverer(truss, "greedy")
+
+
+def test_deliverer_cycle_depot_target_handover(truss):
+    d = make_deliverer(truss)
+    heard = (bc(0, [1.0, 1.0], (2, 2, 2), (1, 1, 1), ()),)
+    depot = np.zeros(2)
+
+    def obs(pos, goal, carrying, at_depot):
+        return DelivererObservation(0, 0.0, np.asarray(pos, float), goal, True, carrying,
+                                    at_depot, (5, 5, 5) if at_depot else None, heard)
+
+    c = d.step(obs(depot, None, None, True))
+    assert d.state is DelivererState.TO_SOURCE and np.array_equal(c.goal, depot)
+    c = d.step(obs(depot, depot, None, True))
+    assert c.action == "pickup" and c.target in TYPES
+    c = d.step(obs(depot, depot, c.target, True))
+    assert d.state is DelivererState.TO_TARGET
+    target = c.goal
+    c = d.step(obs(target, target, "side", False))
+    assert d.state is DelivererState.TO_ASSEMBLY
+    assert c.messages == ((0, Promise(0, "side")),)
+    c = d.step(obs(target, target, "side", False))
+    assert np.array_equal(c.goal, [1.0, 1.0]) and c.action is None
+    c = d.step(obs([1.0, 1.0], np.array([1.0, 1.0]), "side", False))
+    assert c.action == "handover" and c.target == 0
+    c = d.step(obs([1.0, 1.0], np.array([1.0, 1.0]), None, False))
+    assert d.state is DelivererState.TO_SOURCE and np.array_equal(c.goal, depot)
+
+
+def test_assembler_cycle_and_demand(truss):
+    density = target_density(truss)
+    rules = BuildRules(truss)
+    cov = EqualMassCoverage(density, 1)
+    a = AssemblerAgent(0, truss, rules, cov, np.array([4.0, 3.0]))
+
+    def obs(pos, goal=None, held=None, frm=None, placed=None, inbox=()):
+        return AssemblerObservation(0, 0.0, np.asarray(pos, float), goal, True, held, frm,
+                                    placed, inbox, ())
+
+    c = a.step(obs([4.0, 3.0]))
+    assert a.state is AssemblerState.WAITING and c.action == "accept"
+    assert len(a.region) == len(truss.slots)  # alone: the whole structure is its region
+    assert c.broadcast.can_accept == ("connector",)  # only grounded connectors go first
+    assert sum(c.broadcast.demand) == len(truss.slots)
+    c = a.step(obs([4.0, 3.0], inbox=(Promise(7, "connector"),)))
+    assert c.broadcast.demand[0] == c.broadcast.demand[0]  # promised parts leave D_i
+    assert sum(c.broadcast.demand) == len(truss.slots) - 1
+    c = a.step(obs([4.0, 3.0], held="connector", frm=7))
+    assert a.state is AssemblerState.MOVING_ASSEMBLY
+    slot = a.task
+    assert truss.slots[slot].nodes[0] in truss.grounded
+    goal = c.goal
+    c = a.step(obs(goal, goal, held="connector"))
+    assert a.state is AssemblerState.ASSEMBLING and c.action == "place" and c.target == slot
+    c = a.step(obs(goal, goal, placed=slot))
+    assert a.state is AssemblerState.WAITING and slot in a.own_placed
+    assert sum(c.broadcast.demand) == len(truss.slots) - 1
+    assert "side" in c.broadcast.can_accept or "diagonal" in c.broadcast.can_accept
