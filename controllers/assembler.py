@@ -22,7 +22,6 @@ from trussim.controllers.messages import (
 )
 from trussim.models.truss import Truss
 
-
 #: The kernel that ranks slots spans this many shortest links: wide enough that a robot
 #: grows its part of the structure toward the unbuilt regions of its neighbours, which can
 #: only start once the structure reaches them.

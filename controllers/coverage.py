@@ -61,7 +61,8 @@ class CoverageParams:
     step_fraction: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("gain", "lam", "max_speed", "settle_speed", "settle_imbalance", "dt", "step_fraction"):
+        for name in ("gain", "lam", "max_speed", "settle_speed", "settle_imbalance", "dt",
+                     "step_fraction"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ConfigError(f"coverage parameter {name} must be a positive number, got "

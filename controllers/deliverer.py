@@ -128,28 +128,27 @@ class DelivererAgent:
             self.chosen = None
             self.state = DelivererState.TO_SOURCE
 
-        if self.state is DelivererState.TO_SOURCE:
-            if obs.at_depot and reached(obs, self.depot):
-                if obs.carrying is not None and self.returning:
-                    action = "return"
-                elif obs.carrying is not None:
-                    self.retries = 0
-                    self.state = DelivererState.TO_TARGET
+        if self.state is DelivererState.TO_SOURCE and obs.at_depot and reached(obs, self.depot):
+            if obs.carrying is not None and self.returning:
+                action = "return"
+            elif obs.carrying is not None:
+                self.retries = 0
+                self.state = DelivererState.TO_TARGET
+            else:
+                self.returning = False
+                # Algorithm 1: t ~ phi_t; fetch what the robots around t can place now
+                # (from what it hears here, else from what it heard last)
+                if self.target is None or not self._target_fresh:
+                    self.target = self.density.sample(self.rng)
+                    self._target_fresh = True
+                known = {**self.last_heard, **heard}
+                part_type = self.choose_type(obs.depot_stock or (),
+                                             self.candidates_at(self.target, known), known)
+                if part_type is None:
+                    self.done = True
+                    self.state = DelivererState.IDLE
                 else:
-                    self.returning = False
-                    # Algorithm 1: t ~ phi_t; fetch what the robots around t can place now
-                    # (from what it hears here, else from what it heard last)
-                    if self.target is None or not self._target_fresh:
-                        self.target = self.density.sample(self.rng)
-                        self._target_fresh = True
-                    known = {**self.last_heard, **heard}
-                    part_type = self.choose_type(obs.depot_stock or (),
-                                                 self.candidates_at(self.target, known), known)
-                    if part_type is None:
-                        self.done = True
-                        self.state = DelivererState.IDLE
-                    else:
-                        action, target = "pickup", part_type
+                    action, target = "pickup", part_type
 
         if self.state is DelivererState.TO_TARGET and reached(obs, self.target):
             self._target_fresh = False

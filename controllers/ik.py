@@ -22,14 +22,14 @@ from dataclasses import dataclass
 
 import mink
 import numpy as np
+
+from trussim.errors import SceneError
 from trussim.models.robots import (
     ASSEMBLER,
     BASE_RADIUS,
     AssemblerNames,
     robots_only_spec,
 )
-
-from trussim.errors import SceneError
 
 IK_JOINTS = ASSEMBLER.base_joints + ASSEMBLER.arm_joints
 """Order of ``q_current`` per robot: base (x, y, yaw) then the arm joints."""

@@ -214,7 +214,7 @@ def _integrate_regions(lower: np.ndarray, upper: np.ndarray, regions: list[_Regi
                            - np.exp(-0.5 * ((li - si) / sigma) ** 2))
     edge_i0 = np.bincount(pe_[inner], weights=i0, minlength=n_edges)
     edge_along = np.bincount(pe_[inner], weights=si * i0 + i1, minlength=n_edges)
-    for r, (verts, labels) in enumerate(polys):
+    for r, (verts, _labels) in enumerate(polys):
         if len(verts) < 3:
             continue
         mass = float(gauss[r]) + floor * polygon_area(verts)

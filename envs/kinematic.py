@@ -23,7 +23,6 @@ from trussim.controllers.messages import (
     ASSEMBLER_CODES,
     DELIVERER_CODES,
     AssemblerObservation,
-    AssemblerState,
     Command,
     DelivererObservation,
 )
@@ -66,8 +65,8 @@ class KinematicConfig:
         }
         for name, ok in checks.items():
             if not ok:
-                raise ConfigError(f"invalid {name} = {getattr(self, name)!r}: "
-                                  f"must be {'>= 1' if name in ('assemblers', 'deliverers') else 'positive'}")
+                need = ">= 1" if name in ("assemblers", "deliverers") else "positive"
+                raise ConfigError(f"invalid {name} = {getattr(self, name)!r}: must be {need}")
         if self.policy not in POLICIES:
             raise ConfigError(f"unknown policy {self.policy!r}; choose one of "
                               f"{', '.join(POLICIES)}")
@@ -223,7 +222,7 @@ class KinematicWorld:
                 a_received[i] = None
                 a_placed[i] = None
                 a_cmds.append(agent.step(obs))
-            before = [(a.state, d.state) for a, d in zip(assemblers, deliverers)]
+            before = [(a.state, d.state) for a, d in zip(assemblers, deliverers, strict=False)]
             for i, c in enumerate(a_cmds):
                 broadcasts[i] = c.broadcast
             if initial_deviation is None:
@@ -280,7 +279,7 @@ class KinematicWorld:
                     a_busy_until[i] = t + cfg.assembly_time
                     changed = True
                     event("assembling", robot=f"assembler{i}", slot=self.truss.slots[a_task[i]].key)
-            after = [(a.state, d.state) for a, d in zip(assemblers, deliverers)]
+            after = [(a.state, d.state) for a, d in zip(assemblers, deliverers, strict=False)]
             changed |= before != after
 
             if ledger.all_placed():
@@ -301,7 +300,7 @@ class KinematicWorld:
             if not np.isfinite(dt):
                 stock = ledger.stock()
                 reason = ("stalled: no robot can move or finish a part "
-                          f"(depot stock {dict(zip(self.types, stock))}, "
+                          f"(depot stock {dict(zip(self.types, stock, strict=True))}, "
                           f"{ledger.placed_count()} of {ledger.total} placed)")
                 break
             if t + dt - t0 > cfg.max_time:

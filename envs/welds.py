@@ -4,7 +4,9 @@ A scene declares every weld it may need as ``active="false"`` generic welds
 (:mod:`trussim.models.scene`); a :class:`WeldPool` repoints one (``model.eq_obj1id``,
 ``eq_obj2id``, ``eq_data``) and switches it on (``data.eq_active``) without recompiling.
 A pool entry is free exactly when it is inactive, so the pool keeps no state of its own and
-stays right across resets and replays.
+stays right across resets and replays. Weld targets live in the *model*: give each parallel
+simulation its own model copy (``copy.copy(model)``), and log :meth:`WeldPool.trace` rather
+than saving a model mid-run.
 
 Weld ``eq_data`` (body semantic, MuJoCo 4.0.1): ``[0:3]`` anchor in body2's frame, ``[3:6]``
 the same point in body1's frame, ``[6:10]`` body2's orientation in body1's frame, ``[10]``
@@ -12,9 +14,16 @@ torquescale, ``[11]`` 1 to take the relative pose from qpos0 (always written 0 h
 anchor is body2's origin: a part welded anchored at itself holds to hundredths of a mm, one
 anchored at the world origin sags.
 
-Sleep: MuJoCo wakes a sleeping tree welded to an awake one, not one welded to the world, so
-attaching and releasing wake both bodies' trees (a released part falls, a part welded to the
-world at a designed pose moves there). Nothing here writes a part's qpos or qvel.
+Sleep: MuJoCo wakes a sleeping tree welded to an awake one, not one welded to the world, and a
+part released at rest would fall asleep in mid-air; so attaching and releasing wake both
+bodies' trees through MuJoCo's own wake-up path (:func:`wake_body`). Nothing here writes a
+part's qpos or qvel.
+
+Grasping a part from a support (depot, cradle): prefer :meth:`WeldPool.attach_at_site`, which
+welds the part's centre onto the holder site (a 2 mm lift out of a depot dispenser);
+:meth:`WeldPool.attach_current` keeps the resting contact penetration, and the support then
+drags on the part (about 130 N of friction on a deliverer pulling a link out) until it is
+clear.
 """
 
 from __future__ import annotations

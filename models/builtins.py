@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from trussim.models.truss import LinkType, Truss, structure_toml, write_text_atomic
 
 SIDE = "side"

@@ -69,7 +69,7 @@ HUB_MASS = 0.25
 STRUCTURE_Z_OFFSET = HUB_RADIUS + 0.002
 """Height of the structure's z = 0 above the floor (m)."""
 
-PART_RGBA = {CONNECTOR: (0.30, 0.32, 0.36, 1.0)}
+HUB_RGBA = (0.30, 0.32, 0.36, 1.0)
 LINK_PALETTE = ((0.72, 0.76, 0.82, 1.0), (0.85, 0.70, 0.35, 1.0), (0.50, 0.75, 0.60, 1.0))
 HUB_MESH = "hub_icosphere"
 
@@ -294,8 +294,9 @@ def add_hub_mesh(spec: mujoco.MjSpec) -> str:
 
 
 def part_rgba(truss: Truss, part_type: str) -> tuple[float, ...]:
+    """Hubs dark grey; each link type its own colour, so a picture shows the types."""
     if part_type == CONNECTOR:
-        return PART_RGBA[CONNECTOR]
+        return HUB_RGBA
     return LINK_PALETTE[sorted(truss.link_types).index(part_type) % len(LINK_PALETTE)]
 
 

@@ -6,6 +6,7 @@ cameras ``overview`` (whole site) and ``top`` (straight down), the depot of
 :mod:`trussim.models.robots` (prefixes ``assembler<i>/``, ``deliverer<i>/``), the weld pool
 and the ``home`` keyframe. Every element is named. Nothing here runs a controller.
 
+The floor plane is in a static body ``ground``; the depot's geoms belong to the world body.
 Physics options: dt 2 ms, Newton solver, implicitfast, body sleeping on. Parts and the depot
 may sleep (parts settle asleep in the depot within about a second); robot trees are set to
 ``sleep="never"`` (they carry actuators and would never sleep anyway).
@@ -301,6 +302,9 @@ def _add_world(spec: mujoco.MjSpec, truss: Truss, depot: DepotLayout) -> None:
     material = spec.add_material(name="groundplane", texuniform=True, texrepeat=[5, 5])
     material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "groundplane"
     world = spec.worldbody
+    # The plane lives in a static body of its own: in the world body it would make the world's
+    # bounding-volume tree infinite, and every awake robot body would descend it each step
+    # (the depot geoms there cost 25 us per step instead of about 1).
     ground = world.add_body(name="ground")
     ground.add_geom(
         name="floor",

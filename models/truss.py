@@ -39,8 +39,8 @@ from __future__ import annotations
 import json
 import math
 import os
-import sys
 import tempfile
+import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -52,11 +52,6 @@ from typing import Any
 import numpy as np
 
 from trussim.errors import StructureError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10 has no tomllib; tomli is the same parser
-    import tomli as tomllib
 
 CONNECTOR = "connector"
 """The part type at every node."""

@@ -50,7 +50,7 @@ def test_command_ignores_robots_outside_the_neighbourhood(bridge):
     leaves robot 0's command bit-identical."""
     density, ctrl = bridge
     positions = scattered(density, 6, 1)
-    _, masses, observations = coverage_round(ctrl, positions, comm_range=10.0)
+    _, _, observations = coverage_round(ctrl, positions, comm_range=10.0)
     obs = observations[0]
     cell = ctrl.region(obs)
     base = ctrl.command(obs)
@@ -67,11 +67,11 @@ def test_command_ignores_robots_outside_the_neighbourhood(bridge):
             assert np.array_equal(ctrl.command(probe).velocity, base.velocity)
 
 
-def test_J_is_the_gradient_of_the_local_product(bridge):
+def test_j_is_the_gradient_of_the_local_product(bridge):
     """Eq. 6 against central differences of prod over {i} u N_i of the masses."""
     density, ctrl = bridge
     positions = scattered(density, 6, 3)
-    cells, masses, observations = coverage_round(ctrl, positions, comm_range=10.0)
+    cells, _, observations = coverage_round(ctrl, positions, comm_range=10.0)
     for i in range(6):
         local = (i, *cells[i].neighbours)
         J = ctrl.command(observations[i], cells[i]).J
@@ -93,7 +93,8 @@ def test_command_moves_down_the_cost(bridge):
     density, ctrl = bridge
     positions = scattered(density, 6, 4)
     cells, masses, observations = coverage_round(ctrl, positions, comm_range=10.0)
-    velocity = np.array([ctrl.command(o, c).velocity for o, c in zip(observations, cells)])
+    velocity = np.array([ctrl.command(o, c).velocity
+                         for o, c in zip(observations, cells, strict=True)])
     _, after, _ = coverage_round(ctrl, positions + 1e-4 * velocity, comm_range=10.0)
     assert cost(after) < cost(masses)
 

@@ -13,10 +13,10 @@ import time
 import mujoco
 import numpy as np
 import pytest
-from trussim.controllers.ik import IK_JOINTS, ArmIK, Footprint, IKRequest, IKSolution
-from trussim.models.robots import ASSEMBLER, BASE_RADIUS, robots_only_model
 
+from trussim.controllers.ik import IK_JOINTS, ArmIK, Footprint, IKRequest, IKSolution
 from trussim.errors import SceneError
+from trussim.models.robots import ASSEMBLER, BASE_RADIUS, robots_only_model
 
 FOOTPRINT = Footprint(-0.1, 3.1, -0.1, 0.6)
 S2 = 1 / math.sqrt(2)

@@ -9,6 +9,8 @@ import math
 import mujoco
 import numpy as np
 import pytest
+
+from trussim.errors import SceneError
 from trussim.models.robots import (
     ARM_CONAFFINITY,
     ARM_CONTYPE,
@@ -28,8 +30,6 @@ from trussim.models.robots import (
     deliverer_spec,
     robots_only_model,
 )
-
-from trussim.errors import SceneError
 
 KINDS = {"assembler": ASSEMBLER, "deliverer": DELIVERER}
 NAMED_OBJECTS = {

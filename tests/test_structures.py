@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
+
+from trussim.errors import StructureError, TrussimError
 from trussim.models import builtins
 from trussim.models.truss import (
     CONNECTOR,
@@ -25,8 +27,6 @@ from trussim.models.truss import (
     save_structure,
 )
 from trussim.render.structure_plot import draw_structure
-
-from trussim.errors import StructureError, TrussimError
 
 BUILTINS = ("a-bridge", "a-bridge-3d", "m-bridge", "m-bridge-3d")
 PLANAR = ("a-bridge", "m-bridge")

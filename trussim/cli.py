@@ -123,7 +123,17 @@ def make_parser() -> argparse.ArgumentParser:
                        help="run folder (default: runs/<structure>-<world>-s<seed>)")
     build.add_argument("--json", action="store_true", help="print the summary as JSON")
     build.add_argument("--quiet", action="store_true", help="no progress bar")
+    bench = sub.add_parser("bench", help="speed figures with ratios (nothing asserted)",
+                           formatter_class=fmt)
+    bench.add_argument("--quick", action="store_true", help="fewer robot counts")
     return parser
+
+
+def _bench(args, out) -> int:
+    from trussim.bench import run
+
+    run(quick=args.quick, out=lambda line: (out.write(line + "\n"), out.flush()))
+    return EXIT_OK
 
 
 def _structures(args, out) -> int:
@@ -192,23 +202,23 @@ def _build(args, out) -> int:
 
 def _progress_bar(fraction: float) -> None:
     width = 30
-    filled = int(round(width * fraction))
+    filled = round(width * fraction)
     sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {100 * fraction:5.1f}%")
     if fraction >= 1.0:
         sys.stderr.write("\n")
     sys.stderr.flush()
 
 
-class _BadInput(TrussimError):
+class _BadInputError(TrussimError):
     pass
 
 
-def _bad(message: str) -> _BadInput:
-    return _BadInput(message)
+def _bad(message: str) -> _BadInputError:
+    return _BadInputError(message)
 
 
 COMMANDS = {"structures": _structures, "show": _show, "partition": _partition,
-            "build": _build}
+            "build": _build, "bench": _bench}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,118 @@
+"""The kinematic world: complete builds, the paper's balance result, determinism, faults."""
+
+import math
+
+import numpy as np
+import pytest
+
+import trussim
+from trussim.envs.kinematic import KinematicConfig, KinematicWorld
+from trussim.envs.ledger import PLACED
+from trussim.errors import ConfigError
+from trussim.models.truss import load_structure, parse_structure
+
+
+def run(structure="a-bridge", seed=0, **kw):
+    truss = load_structure(structure) if isinstance(structure, str) else structure
+    return KinematicWorld(truss, KinematicConfig(**kw), np.random.default_rng(seed)).run()
+
+
+def test_ten_and_ten_build_the_a_bridge():
+    r = run(assemblers=10, deliverers=10, policy="local-max")
+    s = r.summary
+    assert s["completed"] and "reason" not in s
+    assert s["parts_placed"] == s["parts_required"] == 156 and s["parts_lost"] == 0
+    assert s["deliveries"] == 156
+    placed = [e for e in r.events if e["event"] == "placed"]
+    assert sorted(e["slot"] for e in placed) == sorted(sl.key for sl in
+                                                       load_structure("a-bridge").slots)
+    assert (r.trace["part_status"][-1] == PLACED).all()
+
+
+def test_build_order_is_respected():
+    """Connected order: every part goes on a slot touching what is already built."""
+    truss = load_structure("a-bridge")
+    r = run(assemblers=4, deliverers=4, order="connected")
+    placed_nodes, placed_edges = set(), set()
+    key_to_slot = {s.key: s for s in truss.slots}
+    for e in (e for e in r.events if e["event"] == "placed"):
+        slot = key_to_slot[e["slot"]]
+        if len(slot.nodes) == 1:
+            n = slot.nodes[0]
+            assert n in truss.grounded or any(n in ed for ed in placed_edges), e
+            placed_nodes.add(n)
+        else:
+            assert placed_nodes & set(slot.nodes), e
+            placed_edges.add(slot.nodes)
+
+
+def test_a_bridge_3d_and_single_robots_build():
+    s = run("a-bridge-3d", assemblers=4, deliverers=4).summary
+    assert s["completed"] and s["parts_placed"] == 240
+    s = run("a-bridge", assemblers=1, deliverers=1, assembly_time=20.0).summary
+    assert s["completed"] and s["construction_time"] > 156 * 20.0
+
+
+def test_free_flying_robots_build_in_3d():
+    # a small standing truss: a tetrahedron-like frame on three grounded nodes
+    side = 1.0
+    data = {
+        "name": "frame",
+        "link_types": {"side": {"length": side, "tolerance": 1e-3}},
+        "nodes": [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 0, 1], [1, 0, 1]],
+        "grounded": [0, 1, 2, 3],
+        "edges": [[0, 1, "side"], [0, 2, "side"], [1, 3, "side"], [2, 3, "side"],
+                  [0, 4, "side"], [1, 5, "side"], [4, 5, "side"]],
+    }
+    truss = parse_structure(data)
+    s = run(truss, assemblers=2, deliverers=2, dim=3).summary
+    assert s["completed"] and s["parts_placed"] == len(truss.slots)
+
+
+def test_same_seed_same_result_and_seeds_differ():
+    a, b, c = (run(assemblers=3, deliverers=3, seed=s) for s in (5, 5, 6))
+    assert a.summary == b.summary
+    for k in a.trace:
+        assert np.array_equal(a.trace[k], b.trace[k]), k
+    assert a.events == b.events
+    assert a.events != c.events
+
+
+def test_max_time_ends_the_run_with_a_reason():
+    s = run(assemblers=2, deliverers=2, max_time=30.0).summary
+    assert not s["completed"] and s["reason"].startswith("max-time")
+    assert s["parts_placed"] < s["parts_required"]
+
+
+def test_bad_configuration_is_refused():
+    with pytest.raises(ConfigError, match="policy"):
+        KinematicConfig(policy="fastest")
+    with pytest.raises(ConfigError, match="assemblers"):
+        KinematicConfig(assemblers=0)
+    with pytest.raises(ConfigError, match="speed"):
+        KinematicConfig(speed=-1.0)
+    with pytest.raises(ConfigError, match="seed"):
+        trussim.build("a-bridge", seed=-1)
+    with pytest.raises(ConfigError, match="world"):
+        trussim.build("a-bridge", world="quantum")
+
+
+@pytest.mark.slow
+def test_local_max_keeps_the_demand_balanced():
+    """Figs. 2-3: with the paper's Sec. III assumption (any slot of a region may be built:
+    order 'free'), Algorithm 1 keeps max_i |D_i - mean D| near its initial value and well
+    below the probabilistic policy's."""
+    n = 10
+    bound = math.log(math.log(n)) / math.log(2)
+    local, prob, within = [], [], 0
+    for seed in range(10):
+        a = trussim.build("a-bridge", assemblers=n, deliverers=n, policy="local-max",
+                          order="free", seed=seed)
+        b = trussim.build("a-bridge", assemblers=n, deliverers=n, policy="probabilistic",
+                          order="free", seed=seed)
+        assert a["completed"] and b["completed"]
+        within += a["max_demand_deviation"] <= max(a["initial_demand_deviation"], bound) + 1
+        local.append(a["max_demand_deviation"])
+        prob.append(b["max_demand_deviation"])
+    assert np.mean(local) <= 0.5 * np.mean(prob)
+    assert within >= 9  # measured: 9 of 10 (seed 3 starts at 0.6 and peaks at 4.6)
