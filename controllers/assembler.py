@@ -176,7 +176,9 @@ class AssemblerAgent:
             else:
                 action = "accept"
         if self.state is AssemblerState.MOVING_ASSEMBLY:
-            goal = self.work_position(self.task)
+            # 'approach': where it is going and for which slot (a world with bodies works out
+            # where to stand to reach it; a point robot just goes there)
+            goal, action, target = self.work_position(self.task), "approach", self.task
             if reached(obs, goal):
                 self.state = AssemblerState.ASSEMBLING
         if self.state is AssemblerState.ASSEMBLING:

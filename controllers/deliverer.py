@@ -179,9 +179,9 @@ class DelivererAgent:
                     b = heard[nxt]
             if self.state is DelivererState.TO_ASSEMBLY:
                 if b.state is AssemblerState.WAITING:
-                    goal = b.position
+                    goal, action, target = b.position, "approach", b.id
                     if reached(obs, b.position) and obs.carrying in b.can_accept:
-                        action, target = "handover", b.id
+                        action = "handover"
                 else:
                     goal = obs.position  # hold here until it is ready
 

@@ -107,8 +107,9 @@ def reached(obs: AssemblerObservation | DelivererObservation, goal: np.ndarray) 
 class Command:
     """What a robot asks its world to do this tick.
 
-    goal: where to go (None: stay). action: one of 'pickup', 'return', 'handover', 'place',
-    'accept' or None; `target` names the part type, the receiving robot or the slot.
+    goal: where to go (None: stay). action: one of 'approach' (going to work on a slot, or to
+    meet an assembler), 'pickup', 'return', 'handover', 'place', 'accept' or None; `target`
+    names the part type, the robot or the slot.
     """
 
     goal: np.ndarray | None = None

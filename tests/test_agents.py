@@ -118,7 +118,7 @@ def test_deliverer_cycle_depot_target_handover(truss):
     assert d.state is DelivererState.TO_ASSEMBLY
     assert c.messages == ((0, Promise(0, "side")),)
     c = d.step(obs(target, target, "side", False))
-    assert np.array_equal(c.goal, [1.0, 1.0]) and c.action is None
+    assert np.array_equal(c.goal, [1.0, 1.0]) and (c.action, c.target) == ("approach", 0)
     c = d.step(obs([1.0, 1.0], np.array([1.0, 1.0]), "side", False))
     assert c.action == "handover" and c.target == 0
     c = d.step(obs([1.0, 1.0], np.array([1.0, 1.0]), None, False))

@@ -1,0 +1,150 @@
+"""Base navigation for holonomic robots: a path around box obstacles and a velocity command.
+
+What physics needs on top of the algorithms' goal points: bases keep out of the structure's
+footprint and the depot walls (boxes inflated by the base radius plus a clearance), travel
+along the shortest path through the corners of those boxes, and give way to nearby robots.
+Pure geometry on a robot's own pose and what it senses; no world state.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned obstacle in the ground plane (world x, y; metres)."""
+
+    xmin: float
+    xmax: float
+    ymin: float
+    ymax: float
+
+    def inflated(self, margin: float) -> Box:
+        return Box(self.xmin - margin, self.xmax + margin, self.ymin - margin, self.ymax + margin)
+
+    def contains(self, p: np.ndarray, tol: float = 0.0) -> bool:
+        return (self.xmin - tol < p[0] < self.xmax + tol) and (self.ymin - tol < p[1] < self.ymax + tol)
+
+    def corners(self) -> list[np.ndarray]:
+        return [np.array(c) for c in ((self.xmin, self.ymin), (self.xmax, self.ymin),
+                                      (self.xmax, self.ymax), (self.xmin, self.ymax))]
+
+    def push_out(self, p: np.ndarray) -> np.ndarray:
+        """The nearest point on the boundary, if p is inside; p otherwise."""
+        if not self.contains(p):
+            return p
+        options = [(p[0] - self.xmin, np.array([self.xmin, p[1]])),
+                   (self.xmax - p[0], np.array([self.xmax, p[1]])),
+                   (p[1] - self.ymin, np.array([p[0], self.ymin])),
+                   (self.ymax - p[1], np.array([p[0], self.ymax]))]
+        return min(options, key=lambda o: o[0])[1]
+
+
+def segment_hits_box(a: np.ndarray, b: np.ndarray, box: Box) -> bool:
+    """Does the open segment a-b pass through the open box? (Liang-Barsky clipping.)"""
+    d = b - a
+    t0, t1 = 0.0, 1.0
+    for p, q in ((-d[0], a[0] - box.xmin), (d[0], box.xmax - a[0]),
+                 (-d[1], a[1] - box.ymin), (d[1], box.ymax - a[1])):
+        if abs(p) < 1e-12:
+            if q <= 1e-9:
+                return False
+            continue
+        r = q / p
+        if p < 0:
+            t0 = max(t0, r)
+        else:
+            t1 = min(t1, r)
+        if t0 >= t1 - 1e-9:
+            return False
+    return True
+
+
+def plan_path(start: np.ndarray, goal: np.ndarray, obstacles: list[Box]) -> list[np.ndarray]:
+    """Shortest path from start to goal through the corners of the (inflated) boxes."""
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    for box in obstacles:
+        goal = box.push_out(goal)
+    nodes = [start, goal]
+    for box in obstacles:
+        for c in box.inflated(0.02).corners():
+            if not any(o.contains(c) for o in obstacles):
+                nodes.append(c)
+
+    def free(i: int, j: int) -> bool:
+        return not any(segment_hits_box(nodes[i], nodes[j], o) for o in obstacles)
+
+    dist = {0: 0.0}
+    prev: dict[int, int] = {}
+    queue = [(0.0, 0)]
+    done = set()
+    while queue:
+        d, i = heapq.heappop(queue)
+        if i in done:
+            continue
+        done.add(i)
+        if i == 1:
+            break
+        for j in range(len(nodes)):
+            if j in done or j == i or not free(i, j):
+                continue
+            nd = d + float(np.linalg.norm(nodes[j] - nodes[i]))
+            if nd < dist.get(j, math.inf):
+                dist[j] = nd
+                prev[j] = i
+                heapq.heappush(queue, (nd, j))
+    if 1 not in prev and not free(0, 1):
+        return [goal]  # boxed in: head for the goal and let the repulsion sort it out
+    path = [goal]
+    k = 1
+    while k in prev:
+        k = prev[k]
+        if k != 0:
+            path.append(nodes[k])
+    return path[::-1]
+
+
+@dataclass(frozen=True)
+class DriveParams:
+    max_speed: float = 0.8  # m/s
+    max_yaw_rate: float = 1.2  # rad/s
+    gain: float = 2.0  # 1/s, position loop
+    yaw_gain: float = 3.0
+    give_way: float = 1.0  # m: other bases closer than this push the robot away
+    push: float = 0.6  # m/s at contact distance
+
+
+def wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def drive_command(pose: np.ndarray, waypoint: np.ndarray, final: bool, yaw_goal: float | None,
+                  others: list[np.ndarray], params: DriveParams) -> np.ndarray:
+    """World-frame (vx, vy, yaw rate) toward the waypoint; slows down only at the final one."""
+    p = pose[:2]
+    delta = waypoint - p
+    dist = float(np.linalg.norm(delta))
+    if final:
+        v = params.gain * delta
+    else:
+        v = delta / max(dist, 1e-9) * params.max_speed
+    for q in others:
+        away = p - q
+        d = float(np.linalg.norm(away))
+        if 1e-6 < d < params.give_way:
+            strength = params.push * (params.give_way - d) / params.give_way
+            tangent = np.array([away[1], -away[0]]) / d  # keep right to break symmetry
+            v = v + strength * (away / d + 0.5 * tangent)
+    speed = float(np.linalg.norm(v))
+    if speed > params.max_speed:
+        v *= params.max_speed / speed
+    if yaw_goal is None:
+        yaw_goal = math.atan2(delta[1], delta[0]) if dist > 0.3 else float(pose[2])
+    w = float(np.clip(params.yaw_gain * wrap(yaw_goal - float(pose[2])), -params.max_yaw_rate,
+                      params.max_yaw_rate))
+    return np.array([v[0], v[1], w])
