@@ -115,7 +115,8 @@ class DriveParams:
     max_yaw_rate: float = 1.2  # rad/s
     gain: float = 2.0  # 1/s, position loop
     yaw_gain: float = 3.0
-    give_way: float = 1.0  # m: other bases closer than this push the robot away
+    give_way: float = 0.8  # m: other bases closer than this push the robot away ...
+    settle_radius: float = 0.3  # ... except within this distance of its final goal
     push: float = 0.6  # m/s at contact distance
 
 
@@ -133,6 +134,8 @@ def drive_command(pose: np.ndarray, waypoint: np.ndarray, final: bool, yaw_goal:
         v = params.gain * delta
     else:
         v = delta / max(dist, 1e-9) * params.max_speed
+    if final and dist < params.settle_radius:
+        others = []  # at its goal a robot holds its place; the others go round it
     for q in others:
         away = p - q
         d = float(np.linalg.norm(away))

@@ -92,7 +92,7 @@ HUB_SPACING = 0.13
 TYPE_GAP = 0.30
 SPINE_PITCH = 2.4
 """Distance between spine mid-planes (m): 1.64 m between the dock lines of facing faces."""
-FRONT_GAP = 2.2
+FRONT_GAP = 4.0
 """Distance from the structure's smallest y to the first face's dock line (m)."""
 MAX_FACE_LENGTH = 8.0
 

@@ -30,14 +30,20 @@ def robot_colour(i: int) -> str:
 
 def voronoi_polygons(density: Density, centres: np.ndarray) -> list[np.ndarray]:
     """Each robot's region in the x-y plane of Q (all robots known: a picture, not a robot)."""
-    site = density.site
+    return voronoi_cells(density.site.lower, density.site.upper, centres)
+
+
+def voronoi_cells(lower: np.ndarray, upper: np.ndarray, centres: np.ndarray
+                  ) -> list[np.ndarray]:
+    """Voronoi cells of the centres' x-y projections, clipped to the box [lower, upper]."""
     pts = np.asarray(centres, dtype=float)[:, :2]
     out = []
     for i, p in enumerate(pts):
         others = np.delete(np.arange(len(pts)), i)
         diff = pts[others] - p
         offsets = 0.5 * ((pts[others] ** 2).sum(axis=1) - p @ p)
-        verts, _ = region_polygon(site.lower[:2], site.upper[:2], diff, offsets, others)
+        verts, _ = region_polygon(np.asarray(lower)[:2], np.asarray(upper)[:2], diff, offsets,
+                                  others)
         out.append(verts)
     return out
 

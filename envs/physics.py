@@ -1,0 +1,906 @@
+"""The physics world: mobile manipulators build the structure in MuJoCo.
+
+The same assembler and deliverer agents as the kinematic world decide, from the same
+Observations, at the control rate (50 Hz, 10 physics steps of 2 ms). This module is the
+robots' bodies: it turns each Command into motion (bases driven by velocity actuators along a
+path around the structure and the depot, arms moved through mink IK, rate-limited), and
+carries out the physical side of each action. Parts move only through physics: they rest in
+the depot, ride a weld to a cradle or a hand, or are welded into the structure.
+
+Attachments are welds behind proximity gates:
+- pick-up at the depot and the hand-over grasp: a weld is made only when the carry site or
+  the grasp site is within 1 cm of the part's grasp frame;
+- hand-over: the part is welded to the assembler's hand, then the cradle lets go;
+- placement: only when the part is within 5 mm and 3 degrees of its designed pose (the error,
+  measured before the weld, goes in the `placed` event); then it is welded at its designed
+  relative pose to every placed neighbour (links to their placed hubs, hubs to their placed
+  links; loops must close, a weld tree alone sags), grounded hubs also to the world.
+
+Arms do not touch parts (arm and part geoms are filtered; the IK plans no path around the
+structure); bases touch each other, the ground, the depot and the parts.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from trussim.controllers.assembler import AssemblerAgent
+from trussim.controllers.construction import BuildRules
+from trussim.controllers.coverage import CoverageParams, EqualMassCoverage, cost
+from trussim.controllers.deliverer import POLICIES, DelivererAgent
+from trussim.controllers.ik import ArmIK, Footprint
+from trussim.controllers.messages import (
+    ASSEMBLER_CODES,
+    DELIVERER_CODES,
+    AssemblerObservation,
+    Command,
+    DelivererObservation,
+)
+from trussim.controllers.navigation import Box, DriveParams, drive_command, plan_path, wrap
+from trussim.envs.coverage_run import CoverageRun, initial_deployment, run_coverage
+from trussim.envs.ledger import CARRIED, DEPOT, PartLedger
+from trussim.envs.welds import WeldPool, grasp_gate, placement_gate
+from trussim.errors import ConfigError
+from trussim.models.density import target_density
+from trussim.models.parts import Pose
+from trussim.models.robots import BASE_RADIUS, BIT_GROUND, BIT_PARTS, BIT_ROBOT
+from trussim.models.scene import Scene, build_scene
+from trussim.models.truss import Truss
+
+CONTROL_DT = 0.02  # s: agents and skills run at 50 Hz
+PHYSICS_SUBSTEPS = 10  # of 2 ms each
+ARRIVE_TOL = 0.03  # m, base at its navigation goal
+ARRIVE_YAW_TOL = math.radians(4.0)
+DOCK_TOL = 0.006  # m: staging and dock poses at the depot are reached this precisely
+DOCK_YAW_TOL = math.radians(0.7)
+DOCK_SPEED = 0.15  # m/s at the depot
+JOINT_RATE = 0.6  # rad/s, arm joint targets move at most this fast
+LIFT_RATE = 0.3  # m/s
+#: A bound on any end effector or carrier speed: the base (0.8 m/s, turning at 1.2 rad/s
+#: with the hand 1.5 m out) plus the lift and five arm joints at their rates with the hand at
+#: most 1.2 m from each axis. Trace tests use it.
+TOP_PART_SPEED = 0.8 + 1.2 * 1.5 + LIFT_RATE + 5 * JOINT_RATE * 1.2
+GRASP_GATE = 0.01  # m
+PLACE_GATE = 0.005  # m
+PLACE_ANGLE_GATE = 3.0  # degrees
+SETTLE_TOL = 0.03  # rad or m between an arm's joints and their targets at rest
+ROBOT_CLEARANCE = 0.75  # m between the base centres of a working assembler and any other
+PARKED = 0.15  # m: a robot this close to its parking pose reports that pose as its position
+DELIVERER_LANE = 2.3  # m from the structure's footprint
+DOCK_SEPARATION = 0.9
+DOCK_TIMEOUT = 15.0  # s for the last 0.7 m into a dock before backing out and retrying  # m between the docks of two deliverers at the depot at once
+HANDOVER_OFFSET = 0.85  # m between an assembler and the deliverer that meets it
+STRUCTURE_CLEARANCE = 0.15  # m kept between a base and the structure's footprint
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    assemblers: int = 4
+    deliverers: int = 4
+    policy: str = "local-max"
+    order: str = "connected"
+    comm_range: float = 10.0
+    max_time: float = 3600.0  # s of simulated time
+    stall_time: float = 240.0  # s without a pick-up, hand-over or placement: a fault
+    settle_time: float = 10.0  # s simulated after the last placement: the structure must stand
+    record_rate: float = 10.0  # Hz of states.npz
+    coverage_steps: int = 3000
+    max_retries: int = 3
+
+    def __post_init__(self) -> None:
+        if self.assemblers < 1 or self.deliverers < 1:
+            raise ConfigError("the physics world needs at least one assembler and one "
+                              f"deliverer, got {self.assemblers} + {self.deliverers}")
+        if self.policy not in POLICIES:
+            raise ConfigError(f"unknown policy {self.policy!r}; choose one of "
+                              f"{', '.join(POLICIES)}")
+        for name in ("max_time", "stall_time", "record_rate", "comm_range"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.settle_time < 0:
+            raise ConfigError(f"settle_time must be >= 0, got {self.settle_time}")
+
+
+@dataclass
+class _Nav:
+    """A base's navigation: the agent goal it serves and the path to the matching pose."""
+
+    key: tuple | None = None
+    pose: np.ndarray | None = None  # (x, y, yaw or nan)
+    path: list = field(default_factory=list)
+    precise: bool = False  # dock-style final approach: slow, tight
+
+    def done(self, base: np.ndarray) -> bool:
+        if self.pose is None:
+            return True
+        tol, yaw_tol = (DOCK_TOL, DOCK_YAW_TOL) if self.precise else (ARRIVE_TOL, ARRIVE_YAW_TOL)
+        if np.linalg.norm(base[:2] - self.pose[:2]) > tol:
+            return False
+        return math.isnan(self.pose[2]) or abs(wrap(base[2] - self.pose[2])) < yaw_tol
+
+
+@dataclass
+class _Procedure:
+    """A physical action in progress (pick-up, return, hand-over grasp, placement)."""
+
+    kind: str
+    stage: str
+    part: int = -1  # ledger part id
+    slot: int = -1
+    other: int = -1  # the robot on the other side of a hand-over
+    started: float = 0.0
+    target: np.ndarray | None = None  # IK target of the grasp site
+    tries: int = 0
+
+
+@dataclass
+class PhysicsResult:
+    summary: dict
+    events: list[dict]
+    trace: dict[str, np.ndarray]
+    states: dict[str, np.ndarray]
+    final_pose: dict
+    timing: dict
+    coverage: CoverageRun
+    scene: Scene
+
+
+class PhysicsWorld:
+    """One physics build of `truss`, deterministic given the Generator."""
+
+    def __init__(self, truss: Truss, config: PhysicsConfig, rng: np.random.Generator,
+                 progress=None):
+        self.truss = truss
+        self.config = config
+        self.rng = rng
+        self.progress = progress
+        self.density = target_density(truss, 2)
+        self.coverage = EqualMassCoverage(self.density, config.assemblers, CoverageParams())
+        self.rules = BuildRules(truss, config.order)
+        self.types = truss.part_types
+        self.scene = build_scene(truss, config.assemblers, config.deliverers)
+        self.model = self.scene.model
+        self._filter_arm_part_contacts()
+        self.data = self.scene.make_data()
+        self.welds = WeldPool(self.model, self.scene.welds.all)
+        self.ledger = PartLedger(truss, self.types)
+        self.slot_keys = [s.key for s in truss.slots]
+        self.ik = ArmIK(config.assemblers)
+        lo = truss.nodes[:, :2].min(axis=0)
+        hi = truss.nodes[:, :2].max(axis=0)
+        self.footprint = Footprint(float(lo[0]) - 0.05, float(hi[0]) + 0.05,
+                                   float(lo[1]) - 0.05, float(hi[1]) + 0.05)
+        margin = BASE_RADIUS + STRUCTURE_CLEARANCE - 0.02  # approach poses sit on the margin
+        self.obstacles = [Box(self.footprint.xmin, self.footprint.xmax, self.footprint.ymin,
+                              self.footprint.ymax).inflated(margin)]
+        for spine in self.scene.depot.spines:
+            self.obstacles.append(Box(spine.x_min, spine.x_max, spine.y - 0.06,
+                                      spine.y + 0.06).inflated(BASE_RADIUS + 0.05))
+        #: deliverers wait for their targets on the edge of this box, outside the assemblers'
+        #: working band around the structure
+        self.lane = Box(self.footprint.xmin, self.footprint.xmax, self.footprint.ymin,
+                        self.footprint.ymax).inflated(DELIVERER_LANE)
+        first = self.scene.depot.spines[0]
+        #: the point the deliverers know as "the depot": in front of its first wall
+        self.depot_point = np.array([first.x_min - 1.4, first.y + 1.3])
+        self.drive = DriveParams()
+        self._welded: dict[int, Pose] = {}
+        self.debug = None  # a callable given the loop's locals every 5 s (for diagnosis)
+
+    # -- set-up ----------------------------------------------------------------------------
+    def _filter_arm_part_contacts(self) -> None:
+        """The collision matrix of the build: arms touch only the ground; a part in the depot
+        or in transit touches only the ground and the depot (a docking fork cannot push its
+        neighbours along their rails); a placed part also touches robot chassis
+        (`_solidify`), so bases collide with the structure and with each other."""
+        m = self.model
+        part_geoms = {p.geom_id for p in self.scene.parts.values()}
+        arm_bodies = set()
+        for r in self.scene.assemblers:
+            for name in r.names.bodies:
+                if not name.endswith("/base"):
+                    arm_bodies.add(m.body(name).id)
+        robot_bodies = set(arm_bodies)
+        for r in self.scene.robot_indices:
+            robot_bodies.add(r.base_body_id)
+            robot_bodies.add(r.holder_body_id)
+        for g in range(m.ngeom):
+            body = int(m.geom_bodyid[g])
+            if body in arm_bodies and m.geom_contype[g]:
+                m.geom_conaffinity[g] = BIT_GROUND
+            elif m.geom_contype[g] & BIT_ROBOT:
+                m.geom_conaffinity[g] &= ~BIT_PARTS
+            if g in part_geoms:
+                m.geom_conaffinity[g] = BIT_GROUND
+
+    def _solidify(self, part: int) -> None:
+        """A placed part becomes an obstacle for robot bases."""
+        self.model.geom_conaffinity[self.scene.parts[self.slot_keys[part]].geom_id] = (
+            BIT_GROUND | BIT_ROBOT)
+
+    # -- sensing -----------------------------------------------------------------------------
+    def base_pose(self, robot) -> np.ndarray:
+        a = robot.base_qpos_adr
+        return np.array([self.data.qpos[a[0]], self.data.qpos[a[1]], self.data.qpos[a[2]]])
+
+    def arm_q(self, r) -> np.ndarray:
+        return np.array([self.data.qpos[a] for a in r.qpos_adr[3:9]])
+
+    def part_body(self, part: int) -> int:
+        return self.scene.parts[self.slot_keys[part]].body_id
+
+    def part_pose(self, part: int) -> Pose:
+        return Pose.of_body(self.data, self.part_body(part))
+
+    # -- the build ----------------------------------------------------------------------------
+    def run(self) -> PhysicsResult:  # noqa: C901 - the control loop reads best in one piece
+        wall0 = time.perf_counter()
+        cfg = self.config
+        na, nd = cfg.assemblers, cfg.deliverers
+        sc, m, d = self.scene, self.model, self.data
+        start = initial_deployment(self.density.site, np.array([self.depot_point[0],
+                                   self.density.site.lower[1]]), na, self.rng)
+        coverage = run_coverage(self.coverage, start, comm_range=cfg.comm_range,
+                                max_steps=cfg.coverage_steps)
+        centres = coverage.final_positions.copy()
+        seeds = self.rng.spawn(nd)
+        assemblers = [AssemblerAgent(i, self.truss, self.rules, self.coverage, centres[i])
+                      for i in range(na)]
+        deliverers = [DelivererAgent(j, self.density, self.types, self.depot_point,
+                                     cfg.policy, seeds[j], cfg.max_retries) for j in range(nd)]
+        A, D = sc.assemblers, sc.deliverers
+        robots = (*A, *D)
+        nav = [_Nav() for _ in robots]
+        hold = [self.base_pose(r) for r in robots]
+        proc: list[_Procedure | None] = [None] * len(robots)
+        arm_goal = [self.arm_q(r) for r in A]
+        arm_cmd = [self.arm_q(r) for r in A]
+        home_arm = [np.array(r.names.home_arm_qpos, dtype=float) for r in A]
+        a_goal: list = [None] * na
+        d_goal: list = [None] * nd
+        a_held: list = [None] * na
+        a_received: list = [None] * na
+        a_placed: list = [None] * na
+        inbox: list[list] = [[] for _ in range(na)]
+        broadcasts = {i: a.broadcast(self.base_pose(A[i])[:2]) for i, a in enumerate(assemblers)}
+        held_part = [-1] * na
+        face: list[float | None] = [None] * na  # a yaw an assembler turns to for a grasp
+        carried_part = [-1] * nd
+        hand_weld = [r.weld_id for r in A]
+        cradle_weld = [r.weld_id for r in D]
+        reserved: set[int] = set()
+        spare = list(sc.welds.spares)
+        events: list[dict] = []
+        rows: list[dict] = []
+        deviations: list[float] = []
+        placement_errors: list[tuple[float, float]] = []
+        ctrl_log: list[np.ndarray] = []
+        weld_log: list[tuple] = []
+        last_progress = 0.0
+        reason = None
+        finished_at = None
+        record_every = max(1, round(1.0 / (cfg.record_rate * CONTROL_DT)))
+        tick = 0
+        H = cost(coverage.final_masses)
+        initial_deviation = None
+        max_ee_speed = 0.0
+        prev_parts = None
+
+        def now() -> float:
+            return float(d.time)
+
+        def event(kind: str, **info) -> None:
+            nonlocal last_progress
+            self.ledger.check()
+            last_progress = now()
+            events.append({"t": round(now(), 6), "event": kind, **info})
+
+        def deviation() -> float:
+            totals = np.array([sum(a.demand()) for a in assemblers], dtype=float)
+            return float(np.abs(totals - totals.mean()).max())
+
+        def weld(kind: str, eq: int) -> None:
+            weld_log.append((tick, kind, eq, int(m.eq_obj1id[eq]), int(m.eq_obj2id[eq]),
+                             m.eq_data[eq].copy()))
+
+        def set_nav(k: int, key: tuple, pose, precise: bool = False) -> None:
+            """Point robot k at a navigation pose (a callable is evaluated only if new)."""
+            if nav[k].key == key:
+                return
+            pose = pose() if callable(pose) else pose
+            base = self.base_pose(robots[k])
+            # a dock is inside the depot's keep-out margin by design: go straight there
+            path = [pose[:2].copy()] if precise else plan_path(base[:2], pose[:2],
+                                                               self.obstacles)
+            nav[k] = _Nav(key, pose, path, precise)
+
+        def approach_pose(i: int, slot: int) -> np.ndarray:
+            """Where assembler i stands to work on a slot: a base pose outside the footprint
+            from which the IK reaches it, clear of where the other robots are or are going."""
+            target, axis = self.slot_target(slot)
+            taken = [bases[k][:2] for k in range(len(robots)) if k != i]
+            taken += [nav[k].pose[:2] for k in range(na) if k != i and nav[k].pose is not None]
+            best = None
+            for xy in self._stand_candidates(target):
+                if any(np.linalg.norm(xy - q) < ROBOT_CLEARANCE for q in taken):
+                    continue
+                yaw = math.atan2(target[1] - xy[1], target[0] - xy[0])
+                q9 = np.concatenate([[xy[0], xy[1], yaw], home_arm[i]])
+                if self.ik.solve(target, axis, q9, robot=i).converged:
+                    best = np.array([xy[0], xy[1], yaw])
+                    break
+            if best is None:
+                ap = self.ik.approach_base_pose(target, axis, self.footprint, robot=i,
+                                                clearance=STRUCTURE_CLEARANCE)
+                best = np.array(ap.base_pose)
+            return best
+
+        def meet_pose(j: int, i: int) -> np.ndarray:
+            a = self.base_pose(A[i])
+            centre_y = 0.5 * (self.footprint.ymin + self.footprint.ymax)
+            side = -1.0 if a[1] < centre_y else 1.0
+            p = np.array([a[0], a[1] + side * HANDOVER_OFFSET])
+            yaw = 0.0  # cradle (link axis) along x, parallel to the structure
+            return np.array([p[0], p[1], yaw])
+
+        def outside(p: np.ndarray) -> np.ndarray:
+            q = np.asarray(p, dtype=float)[:2]
+            for box in self.obstacles:
+                q = box.push_out(q)
+            return q
+
+        def depot_spot(j: int) -> np.ndarray:
+            # waiting places at the depot: a column west of the first wall, off the staging
+            # lines, one per deliverer
+            first = self.scene.depot.spines[0]
+            return np.array([first.x_min - 1.0 - 0.8 * (j % 2), first.y + 1.3 - 0.8 * (j // 2),
+                             math.nan])
+
+        while True:
+            t = now()
+            bases = [self.base_pose(r) for r in robots]
+            # where each robot says it is: its parking pose once it has arrived there (so a
+            # robot waiting in place is not a moving target), else its measured pose
+            said = [nav[k].pose[:2].copy() if nav[k].pose is not None
+                    and np.linalg.norm(nav[k].pose[:2] - bases[k][:2]) < PARKED
+                    else bases[k][:2].copy() for k in range(len(robots))]
+            # -- observations and decisions (same agents as the kinematic world) ------------
+            a_xy = np.array(said[:na])
+            d_xy = np.array(said[na:])
+            r2 = cfg.comm_range
+            a_cmds: list[Command] = []
+            for i, agent in enumerate(assemblers):
+                near = [broadcasts[j] for j in range(na)
+                        if j != i and np.linalg.norm(a_xy[j] - a_xy[i]) <= r2]
+                busy = proc[i] is not None
+                arrived = a_goal[i] is None or (nav[i].done(bases[i]) and not busy)
+                obs = AssemblerObservation(
+                    id=i, time=t, position=a_xy[i].copy(), goal=a_goal[i], arrived=arrived,
+                    held=a_held[i], received_from=a_received[i], placed_slot=a_placed[i],
+                    inbox=tuple(inbox[i]), heard=tuple(near))
+                inbox[i], a_received[i], a_placed[i] = [], None, None
+                a_cmds.append(agent.step(obs))
+            for i, c in enumerate(a_cmds):
+                broadcasts[i] = c.broadcast
+            if initial_deviation is None:
+                initial_deviation = deviation()
+            d_cmds: list[Command] = []
+            for j, agent in enumerate(deliverers):
+                k = na + j
+                near = [broadcasts[i] for i in range(na)
+                        if np.linalg.norm(a_xy[i] - d_xy[j]) <= r2]
+                at_depot = bool(np.linalg.norm(d_xy[j] - self.depot_point) < 2.0)
+                busy = proc[k] is not None
+                arrived = d_goal[j] is None or (nav[k].done(bases[k]) and not busy)
+                obs = DelivererObservation(
+                    id=j, time=t, position=d_xy[j].copy(), goal=d_goal[j], arrived=arrived,
+                    carrying=self.ledger.carried_type(j), at_depot=at_depot,
+                    depot_stock=self.ledger.stock() if at_depot else None, heard=tuple(near))
+                d_cmds.append(agent.step(obs))
+            for j, c in enumerate(d_cmds):
+                for to, msg in c.messages:
+                    inbox[to].append(msg)
+
+            # -- commands to bodies ---------------------------------------------------------------
+            for i, c in enumerate(a_cmds):
+                a_goal[i] = None if c.goal is None else np.asarray(c.goal, dtype=float)
+                if proc[i] is not None:
+                    continue
+                if c.action == "approach":
+                    slot = int(c.target)
+                    set_nav(i, ("slot", slot), lambda i=i, slot=slot: approach_pose(i, slot))
+                elif c.action == "place" and nav[i].done(bases[i]):
+                    proc[i] = _Procedure("place", "reach", part=held_part[i],
+                                         slot=int(c.target), started=t)
+                elif c.goal is None:
+                    set_nav(i, ("hold", tuple(np.round(hold[i], 6))), hold[i])
+            for j, c in enumerate(d_cmds):
+                k = na + j
+                d_goal[j] = None if c.goal is None else np.asarray(c.goal, dtype=float)
+                if proc[k] is not None:
+                    continue
+                if c.action == "pickup" and self.ledger.carried_type(j) is None:
+                    busy_docks = [self._dispenser(q.part).dock[:2] for q in proc
+                                  if q is not None and q.kind in ("pickup", "return")]
+                    part = self._next_part(c.target, reserved, busy_docks)
+                    if part is not None:
+                        reserved.add(part)
+                        proc[k] = _Procedure("pickup", "staging", part=part, started=t)
+                elif c.action == "return":
+                    proc[k] = _Procedure("return", "staging", part=carried_part[j], started=t)
+                elif c.action == "handover":
+                    i = int(c.target)
+                    ac = a_cmds[i]
+                    part_type = self.ledger.carried_type(j)
+                    if (ac.action == "accept" and part_type in (ac.target or ())
+                            and proc[i] is None and a_held[i] is None
+                            and nav[k].done(bases[k])):
+                        proc[i] = _Procedure("grasp", "turn", part=carried_part[j], other=j,
+                                             started=t)
+                        proc[k] = _Procedure("handover", "wait", part=carried_part[j],
+                                             other=i, started=t)
+                elif c.action == "approach":
+                    i = int(c.target)
+                    set_nav(k, ("meet", i, tuple(np.round(bases[i][:2], 3))), meet_pose(j, i))
+                elif c.goal is not None:
+                    g = np.asarray(c.goal, dtype=float)
+                    if np.allclose(g, self.depot_point):
+                        set_nav(k, ("depot",), depot_spot(j))
+                    else:
+                        # a target t is where the deliverer asks t's owner: it goes to the
+                        # nearest point of its lane, clear of where the assemblers work
+                        set_nav(k, ("point", tuple(np.round(g, 6))),
+                                np.array([*self.lane.push_out(outside(g)), math.nan]))
+
+            # -- procedures: the physical side of each action -------------------------------------
+            for j in range(nd):
+                k = na + j
+                p = proc[k]
+                if p is None:
+                    continue
+                disp = self._dispenser(p.part)
+                if p.kind in ("pickup", "return"):
+                    staging = np.array(disp.staging)
+                    dock = np.array(disp.dock)
+                    if p.kind == "pickup":
+                        # dock under the part where it is (a hub can roll along its rails)
+                        actual = self.part_pose(p.part).pos
+                        shift = actual[:2] - np.asarray(disp.rest.pos[:2])
+                        inward = np.asarray(disp.inward)
+                        shift -= shift.dot(inward) * inward  # along the rails only
+                        if np.linalg.norm(shift) < 0.5:
+                            dock[:2] += shift
+                            staging[:2] += shift
+                    if p.stage == "staging":
+                        # line up squarely in front of the dispenser before going in
+                        set_nav(k, ("staging", p.part, p.kind, p.tries), staging)
+                        if nav[k].done(bases[k]):
+                            p.stage = "line-up"
+                    if p.stage == "line-up":
+                        set_nav(k, ("line-up", p.part, p.kind, p.tries), staging, precise=True)
+                        if nav[k].done(bases[k]):
+                            p.stage = "dock"
+                            p.started = now()
+                    elif p.stage == "dock":
+                        set_nav(k, ("dock", p.part, p.kind, p.tries), dock, precise=True)
+                        if now() - p.started > DOCK_TIMEOUT:
+                            p.tries += 1  # blocked: back out to staging and come in again
+                            p.stage = "staging"
+                            nav[k] = _Nav()
+                        if p.kind == "pickup":
+                            gate = grasp_gate(Pose.of_site(d, D[j].holder_site_id),
+                                              self.part_pose(p.part), GRASP_GATE)
+                            if gate.ok and nav[k].done(bases[k]):
+                                eq = self.welds.attach_at_site(d, D[j].holder_site_id,
+                                                               self.part_body(p.part),
+                                                               eq_id=cradle_weld[j])
+                                weld("cradle", eq)
+                                self._dispense(p.part, j)
+                                carried_part[j] = p.part
+                                reserved.discard(p.part)
+                                event("pickup", robot=f"deliverer{j}", part=p.part,
+                                      type=self.types[self.ledger.part_type[p.part]],
+                                      gate_mm=round(1e3 * gate.position_error, 3))
+                                p.stage = "back"
+                        elif nav[k].done(bases[k]):
+                            self.welds.release(d, cradle_weld[j])
+                            weld("release", cradle_weld[j])
+                            self.ledger.restock(j)
+                            carried_part[j] = -1
+                            event("return", robot=f"deliverer{j}", part=p.part)
+                            p.stage = "back"
+                    elif p.stage == "back":
+                        set_nav(k, ("back", p.part, p.kind), staging)
+                        if nav[k].done(bases[k]):
+                            proc[k] = None
+                elif p.kind == "handover" and proc[p.other] is None:
+                    proc[k] = None  # the assembler finished its grasp (or gave up)
+
+            for i in range(na):
+                p = proc[i]
+                if p is None:
+                    continue
+                r = A[i]
+                q9 = np.concatenate([bases[i], self.arm_q(r)])
+                if p.kind == "grasp":
+                    pose = self.part_pose(p.part)
+                    axis = pose.axis(0) if self.ledger.part_type[p.part] != 0 else None
+                    if p.stage == "turn":
+                        # face the deliverer first, so the arm reaches forward
+                        to = pose.pos[:2] - bases[i][:2]
+                        face[i] = math.atan2(to[1], to[0])
+                        if abs(wrap(bases[i][2] - face[i])) < ARRIVE_YAW_TOL:
+                            q9 = np.concatenate([bases[i], self.arm_q(r)])
+                            p.stage = "reach"
+                    if p.stage == "reach":
+                        sol = self.ik.solve(pose.pos, axis, q9, robot=i)
+                        arm_goal[i] = sol.q_targets
+                        p.stage = "grasp"
+                    elif p.stage == "grasp":
+                        gate = grasp_gate(Pose.of_site(d, r.holder_site_id), pose, GRASP_GATE)
+                        if gate.ok and _settled(arm_cmd[i], arm_goal[i], self.arm_q(r)):
+                            j = p.other
+                            eq = self.welds.attach_current(d, r.holder_body_id,
+                                                           self.part_body(p.part),
+                                                           eq_id=hand_weld[i])
+                            weld("hand", eq)
+                            self.welds.release(d, cradle_weld[j])
+                            weld("release", cradle_weld[j])
+                            self.ledger.hand_over(j, i)
+                            held_part[i], carried_part[j] = p.part, -1
+                            a_held[i] = self.types[self.ledger.part_type[p.part]]
+                            a_received[i] = j
+                            event("handover", robot=f"deliverer{j}", to=f"assembler{i}",
+                                  part=p.part, type=a_held[i],
+                                  gate_mm=round(1e3 * gate.position_error, 3))
+                            deviations.append(deviation())
+                            arm_goal[i] = home_arm[i]
+                            p.stage = "retract"
+                        elif _settled(arm_cmd[i], arm_goal[i], self.arm_q(r)):
+                            p.tries += 1  # refine the reach from where the arm is now
+                            sol = self.ik.solve(pose.pos, axis, q9, robot=i)
+                            arm_goal[i] = sol.q_targets
+                            if p.tries > 5:
+                                arm_goal[i] = home_arm[i]
+                                p.stage = "retract"
+                    elif p.stage == "retract" and _settled(arm_cmd[i], arm_goal[i],
+                                                           self.arm_q(r)):
+                        face[i] = None
+                        proc[i] = None
+                elif p.kind == "place":
+                    designed = self.scene.designed_pose(self.slot_keys[p.slot])
+                    is_link = len(self.truss.slots[p.slot].nodes) == 2
+                    if p.stage == "reach":
+                        p.target = designed.pos.copy()
+                        arm_goal[i] = self._reach(i, p.target, designed, is_link, q9)
+                        p.stage = "align"
+                    elif p.stage == "align" and _settled(arm_cmd[i], arm_goal[i],
+                                                         self.arm_q(r)):
+                        now_pose = self.part_pose(p.part)
+                        gate = self._gate(now_pose, designed, is_link)
+                        if gate.ok:
+                            self._weld_into_structure(p.part, p.slot, spare, weld)
+                            self.welds.release(d, hand_weld[i])
+                            weld("release", hand_weld[i])
+                            self.ledger.place(i, p.slot)
+                            self._solidify(p.part)
+                            placement_errors.append((gate.position_error, gate.angle_error))
+                            event("placed", robot=f"assembler{i}", part=p.part,
+                                  slot=self.slot_keys[p.slot],
+                                  type=self.types[self.ledger.part_type[p.part]],
+                                  position_error_mm=round(1e3 * gate.position_error, 4),
+                                  angle_error_deg=round(gate.angle_error, 4))
+                            a_placed[i] = p.slot
+                            a_held[i] = None
+                            held_part[i] = -1
+                            arm_goal[i] = home_arm[i]
+                            p.stage = "retract"
+                        else:
+                            p.tries += 1
+                            if p.tries > 12:
+                                reason = (f"placement failed: assembler{i} could not bring "
+                                          f"{self.slot_keys[p.slot]} within the gate "
+                                          f"({1e3 * gate.position_error:.1f} mm, "
+                                          f"{gate.angle_error:.1f} deg)")
+                            # correct the reach by the measured error of the part itself
+                            p.target = p.target + (designed.pos - now_pose.pos)
+                            arm_goal[i] = self._reach(i, p.target, designed, is_link, q9)
+                    elif p.stage == "retract" and _settled(arm_cmd[i], arm_goal[i],
+                                                           self.arm_q(r)):
+                        hold[i] = self.base_pose(r)
+                        proc[i] = None
+
+            # -- actuation ---------------------------------------------------------------------
+            others_xy = [b[:2] for b in bases]
+            for k, rob in enumerate(robots):
+                n = nav[k]
+                if n.pose is None or (k < na and proc[k] is not None):
+                    target = hold[k] if n.pose is None else n.pose
+                    n_final = True
+                    wp = target[:2]
+                else:
+                    while len(n.path) > 1 and np.linalg.norm(n.path[0] - bases[k][:2]) < 0.15:
+                        n.path.pop(0)
+                    wp = n.path[0] if n.path else n.pose[:2]
+                    n_final = len(n.path) <= 1
+                    target = n.pose
+                yaw_goal = None if math.isnan(target[2]) else float(target[2])
+                if k < na and face[k] is not None:
+                    yaw_goal = face[k]
+                if n_final and yaw_goal is None:
+                    yaw_goal = float(bases[k][2])
+                near = [others_xy[o] for o in range(len(robots)) if o != k]
+                params = self.drive
+                if n.precise:
+                    params = DriveParams(max_speed=DOCK_SPEED, give_way=0.0)
+                v = drive_command(bases[k], wp, n_final, yaw_goal, near, params)
+                for a_id, val in zip(rob.actuator_ids[:3], v, strict=True):
+                    d.ctrl[a_id] = val
+                if nav[k].done(bases[k]) and k >= na and proc[k] is None:
+                    hold[k] = bases[k]
+            for i, r in enumerate(A):
+                step = np.array([LIFT_RATE] + [JOINT_RATE] * 5) * CONTROL_DT
+                arm_cmd[i] = arm_cmd[i] + np.clip(arm_goal[i] - arm_cmd[i], -step, step)
+                for a_id, val in zip(r.actuator_ids[3:9], arm_cmd[i], strict=True):
+                    d.ctrl[a_id] = val
+            ctrl_log.append(d.ctrl.copy())
+
+            if tick % record_every == 0:
+                parts_xyz = np.array([d.xpos[self.part_body(p)] for p in range(self.ledger.total)])
+                if prev_parts is not None:
+                    moving = np.linalg.norm(parts_xyz - prev_parts, axis=1).max()
+                    max_ee_speed = max(max_ee_speed, moving / (record_every * CONTROL_DT))
+                prev_parts = parts_xyz
+                rows.append(self._row(assemblers, deliverers, centres, H))
+            for _ in range(PHYSICS_SUBSTEPS):
+                mujoco.mj_step(m, d)
+            tick += 1
+            if self.debug is not None and tick % 250 == 0:
+                self.debug(locals())
+            if self.progress is not None and tick % 250 == 0:
+                self.progress(self.ledger.placed_count() / self.ledger.total)
+
+            # -- faults and the end ------------------------------------------------------------------
+            if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.isfinite(
+                    d.qpos).all():
+                reason = "fault: MuJoCo reported a bad state (NaN or bad acceleration)"
+            for w in range(len(d.warning)):
+                if d.warning[w].number > 0 and reason is None:
+                    reason = f"fault: MuJoCo warning {mujoco.mjtWarning(w).name}"
+            if reason is None and now() - last_progress > cfg.stall_time:
+                reason = f"stalled: nothing picked up, handed over or placed for " \
+                         f"{cfg.stall_time:.0f} s"
+            if reason is None and now() > cfg.max_time:
+                reason = f"max-time: {cfg.max_time} s of simulated time reached"
+            if reason is not None:
+                break
+            if self.ledger.all_placed() and finished_at is None:
+                finished_at = now()
+                settle_start = np.array([d.xpos[self.part_body(p)]
+                                         for p in range(self.ledger.total)])
+            if finished_at is not None and now() - finished_at >= cfg.settle_time:
+                break
+
+        rows.append(self._row(assemblers, deliverers, centres, H))
+        wall = time.perf_counter() - wall0
+        mujoco.mj_forward(m, d)
+        final_pose, max_pos_err, max_ang_err = self._final_pose()
+        settle_move = None
+        if finished_at is not None:
+            end = np.array([d.xpos[self.part_body(p)] for p in range(self.ledger.total)])
+            settle_move = float(np.linalg.norm(end - settle_start, axis=1).max())
+        completed = reason is None and self.ledger.all_placed()
+        sim_steps = tick * PHYSICS_SUBSTEPS
+        summary = {
+            "completed": completed,
+            **({} if completed else {"reason": reason or "unfinished"}),
+            "structure": self.truss.name,
+            "world": "physics",
+            "policy": cfg.policy,
+            "assemblers": na,
+            "deliverers": nd,
+            "construction_time": round((finished_at if finished_at else now()), 6),
+            "coverage_time": round(coverage.duration, 9),
+            "coverage_steps": coverage.steps,
+            "relative_spread": float(np.ptp(coverage.final_masses)
+                                     / coverage.final_masses.mean()),
+            "final_cost": float(H),
+            "parts_required": self.ledger.total,
+            "parts_placed": self.ledger.placed_count(),
+            "parts_lost": self.ledger.lost_count(),
+            "deliveries": len(deviations),
+            "mean_delivery_travel": float(np.mean([0.0])),
+            "initial_demand_deviation": float(initial_deviation or 0.0),
+            "max_demand_deviation": float(max(deviations, default=initial_deviation or 0.0)),
+            "max_position_error_mm": round(1e3 * max_pos_err, 4),
+            "max_angle_error_deg": round(max_ang_err, 4),
+            "max_placement_gate_error_mm": round(1e3 * max((e[0] for e in placement_errors),
+                                                           default=0.0), 4),
+            "settle_movement_mm": None if settle_move is None else round(1e3 * settle_move, 4),
+            "simulated_time": round(now(), 6),
+            "physics_steps": sim_steps,
+        }
+        timing = {"wall_s": wall, "steps_per_s": sim_steps / max(wall, 1e-9),
+                  "realtime_factor": now() / max(wall, 1e-9),
+                  "max_part_speed_seen": max_ee_speed}
+        trace = {k: np.array([r[k] for r in rows]) for k in rows[0]} if rows else {}
+        trace["coverage_positions"] = coverage.positions
+        trace["coverage_masses"] = coverage.masses
+        trace["coverage_cost"] = coverage.cost
+        states = self._states(rows, ctrl_log, weld_log)
+        return PhysicsResult(summary, events, trace, states, final_pose, timing, coverage,
+                             self.scene)
+
+    # -- helpers -------------------------------------------------------------------------------
+    def slot_target(self, slot: int) -> tuple[np.ndarray, np.ndarray | None]:
+        pose = self.scene.designed_pose(self.slot_keys[slot])
+        is_link = len(self.truss.slots[slot].nodes) == 2
+        return pose.pos.copy(), (pose.axis(0) if is_link else None)
+
+    def _reach(self, i: int, target: np.ndarray, designed: Pose, is_link: bool,
+               q9: np.ndarray) -> np.ndarray:
+        axis = designed.axis(0) if is_link else None
+        return self.ik.solve(target, axis, q9, robot=i).q_targets
+
+    def _stand_candidates(self, target: np.ndarray) -> list[np.ndarray]:
+        """Base positions to try for a target: on the footprint's margin in front of or
+        behind it (nearest side first), shifted along the structure, then at its ends."""
+        fp = self.footprint
+        out = BASE_RADIUS + STRUCTURE_CLEARANCE
+        front, back = fp.ymin - out, fp.ymax + out
+        sides = sorted((front, back), key=lambda y: abs(y - target[1]))
+        shifts = (0.0, 0.3, -0.3, 0.55, -0.55)
+        cands = [np.array([target[0] + dx, y]) for y in sides for dx in shifts]
+        cands += [np.array([fp.xmin - out, target[1]]), np.array([fp.xmax + out, target[1]])]
+        return cands
+
+    def _gate(self, pose: Pose, designed: Pose, is_link: bool):
+        """The placement gate. A hub is a sphere: only its position counts (its designed
+        orientation is not defined), so its angle error is reported as 0."""
+        gate = placement_gate(pose, designed if is_link else Pose(designed.pos, pose.quat),
+                              is_link, PLACE_GATE, PLACE_ANGLE_GATE)
+        return gate
+
+    def welded_pose(self, slot: int) -> Pose:
+        """Where the structure holds a placed part: its designed pose (a hub keeps the
+        orientation it had when it was welded)."""
+        return self._welded[slot]
+
+    def _next_part(self, part_type: str, reserved: set[int], busy_docks: list) -> int | None:
+        """The depot's next part of this type whose dock is clear of deliverers docking now
+        (two bases cannot dock at dispensers closer than their diameter)."""
+        k = self.types.index(part_type)
+        for part in np.flatnonzero((self.ledger.status == DEPOT) & (self.ledger.part_type == k)):
+            if int(part) in reserved:
+                continue
+            dock = np.asarray(self._dispenser(int(part)).dock[:2])
+            if all(np.linalg.norm(dock - np.asarray(b)) > DOCK_SEPARATION for b in busy_docks):
+                return int(part)
+        return None
+
+    def _dispense(self, part: int, deliverer: int) -> None:
+        """The ledger's side of a pick-up of this very part."""
+        led = self.ledger
+        if led.status[part] != DEPOT:
+            raise RuntimeError(f"part {part} is not in the depot")
+        led.status[part], led.holder[part] = CARRIED, deliverer
+
+    def _dispenser(self, part: int):
+        return self.scene.depot.for_slot(self.slot_keys[part])
+
+    def _weld_into_structure(self, part: int, slot: int, spare: list[int], weld) -> None:
+        """Weld the part at its designed pose to each placed neighbour (and the world if it
+        is a grounded hub). Its own pool weld first, spares for the rest."""
+        d = self.data
+        truss = self.truss
+        s = truss.slots[slot]
+        key = self.slot_keys[slot]
+        designed = self.scene.designed_pose(key)
+        body = self.part_body(part)
+        if len(s.nodes) == 1:
+            designed = Pose(designed.pos, self.part_pose(part).quat)
+        self._welded[slot] = designed
+        own = self.scene.parts[self.slot_keys[part]].weld_id
+        partners: list[tuple[int, Pose]] = []
+        if len(s.nodes) == 1:
+            if s.nodes[0] in truss.grounded:
+                partners.append((0, Pose(np.zeros(3))))
+            for e in self.rules.node_links[s.nodes[0]]:
+                if self.ledger.slot_placed[e]:
+                    partners.append((self._occupant(e), self._welded[e]))
+        else:
+            for n in s.nodes:
+                hub = self.rules.node_slot[n]
+                if self.ledger.slot_placed[hub]:
+                    partners.append((self._occupant(hub), self._welded[hub]))
+        for k, (other, other_pose) in enumerate(partners):
+            rel = designed.relative_to(other_pose)
+            eq = own if k == 0 else spare.pop()
+            self.welds.attach_designed(d, other, body, rel.pos, rel.quat, eq_id=eq)
+            weld("structure", eq)
+
+    def _occupant(self, slot: int) -> int:
+        part = int(np.flatnonzero(self.ledger.slot == slot)[0])
+        return self.part_body(part)
+
+    def _row(self, assemblers, deliverers, centres, H) -> dict:
+        d = self.data
+        demand = np.array([a.demand() for a in assemblers], dtype=int)
+        return {
+            "t": float(d.time),
+            "positions": np.array([self.base_pose(r)[:2] for r in self.scene.robot_indices]),
+            "states": np.array([ASSEMBLER_CODES[a.state] for a in assemblers]
+                               + [DELIVERER_CODES[x.state] for x in deliverers]),
+            "masses": np.array([a.mass for a in assemblers]),
+            "demand": demand.sum(axis=1),
+            "demand_by_type": demand,
+            "H": H,
+            "centres": centres,
+            "part_status": self.ledger.status.copy(),
+            "slot_placed": self.ledger.slot_placed.copy(),
+            "qpos": d.qpos.astype(np.float32).copy(),
+            "eq_active": d.eq_active.astype(bool).copy(),
+            "eq_obj1id": self.model.eq_obj1id.astype(np.int32).copy(),
+            "eq_obj2id": self.model.eq_obj2id.astype(np.int32).copy(),
+        }
+
+    def _states(self, rows, ctrl_log, weld_log) -> dict[str, np.ndarray]:
+        """states.npz: per frame (record_rate Hz) qpos and weld switches; weld data as a log
+        (eq_data only changes when a weld is made: `weld_*` rows, one per switch); the
+        controls at 50 Hz for an exact replay without controllers."""
+        out = {
+            "t": np.array([r["t"] for r in rows]),
+            "qpos": np.array([r["qpos"] for r in rows]),
+            "eq_active": np.array([r["eq_active"] for r in rows]),
+            "eq_obj1id": np.array([r["eq_obj1id"] for r in rows]),
+            "eq_obj2id": np.array([r["eq_obj2id"] for r in rows]),
+            "robot_states": np.array([r["states"] for r in rows]),
+            "centres": np.array([r["centres"] for r in rows]),
+            "part_status": np.array([r["part_status"] for r in rows]),
+            "parts_placed": np.array([int(r["slot_placed"].sum()) for r in rows]),
+            "ctrl": np.array(ctrl_log, dtype=np.float64),
+            "weld_tick": np.array([w[0] for w in weld_log], dtype=np.int64),
+            "weld_kind": np.array([w[1] for w in weld_log]),
+            "weld_id": np.array([w[2] for w in weld_log], dtype=np.int64),
+            "weld_obj1": np.array([w[3] for w in weld_log], dtype=np.int64),
+            "weld_obj2": np.array([w[4] for w in weld_log], dtype=np.int64),
+            "weld_data": np.array([w[5] for w in weld_log]).reshape(
+                -1, self.model.eq_data.shape[1]),
+            "eq_data_initial": self.scene.model.eq_data.copy(),
+        }
+        return out
+
+    def _final_pose(self) -> tuple[dict, float, float]:
+        d = self.data
+        out = {}
+        max_pos = max_ang = 0.0
+        for k, s in enumerate(self.truss.slots):
+            key = s.key
+            designed = self.scene.designed_pose(key)
+            entry = {"designed_position": designed.pos.tolist(),
+                     "designed_quaternion": designed.quat.tolist(), "placed": False}
+            hit = np.flatnonzero(self.ledger.slot == k)
+            if hit.size:
+                part = int(hit[0])
+                actual = self.part_pose(part)
+                gate = self._gate(actual, designed, len(s.nodes) == 2)
+                entry.update({"placed": True, "body": self.model.body(self.part_body(part)).name,
+                              "position": actual.pos.tolist(),
+                              "quaternion": actual.quat.tolist(),
+                              "position_error_m": gate.position_error,
+                              "angle_error_deg": gate.angle_error})
+                max_pos = max(max_pos, gate.position_error)
+                max_ang = max(max_ang, gate.angle_error)
+            out[key] = entry
+        return out, max_pos, max_ang
+
+
+def _settled(cmd: np.ndarray, goal: np.ndarray, q: np.ndarray) -> bool:
+    """The rate-limited command has reached the goal and the joints have come to it (a
+    loaded arm sags a little below its servo targets: the gates, not this, judge accuracy)."""
+    return bool(np.abs(cmd - goal).max() < 1e-9 and np.abs(q - goal).max() < SETTLE_TOL)

@@ -1,0 +1,129 @@
+"""Rendering speed: the full replay pipeline against a bare ``mujoco.Renderer``.
+
+Both render the same scene (a-bridge-3d, 4 + 4 robots, every part in the depot or the
+structure) at the same size with the same camera and quality (MSAA, shadows and reflections
+off). The pipeline adds state interpolation, the overlays, the caption and H.264 encoding.
+Printed with the ratio; nothing is asserted. The run folder is synthetic (poses written
+directly, no physics stepped), so the figure does not depend on the physics world.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from trussim.controllers.messages import ASSEMBLER_CODES, DELIVERER_CODES
+
+
+def synthetic_run(folder: Path, structure: str = "a-bridge-3d", assemblers: int = 4,
+                  deliverers: int = 4, seconds: float = 6.0, hz: float = 10.0) -> Path:
+    """A physics-format run folder whose robots drive circles while the structure appears
+    part by part at its designed poses (for benchmarks and looking at overlays)."""
+
+    from trussim.models.scene import build_scene
+    from trussim.models.truss import load_structure
+
+    truss = load_structure(structure)
+    scene = build_scene(truss, assemblers, deliverers)
+    folder.mkdir(parents=True, exist_ok=True)
+    scene.save(folder / "scene.mjb")
+    m, d = scene.model, scene.make_data()
+    home = d.qpos.copy()
+    keys = [s.key for s in truss.slots]
+    n = round(seconds * hz) + 1
+    lo, hi = truss.nodes.min(axis=0), truss.nodes.max(axis=0)
+    centres = np.column_stack([np.linspace(lo[0], hi[0], assemblers + 2)[1:-1],
+                               np.full(assemblers, (lo[1] + hi[1]) / 2)])
+    a_codes, d_codes = list(ASSEMBLER_CODES.values()), list(DELIVERER_CODES.values())
+    rows = []
+    for k in range(n):
+        t = k / hz
+        q = home.copy()
+        for i, robot in enumerate(scene.robot_indices):
+            ax, ay, ayaw = robot.base_qpos_adr
+            phase = t * 0.6 + i
+            q[ax] += 0.4 * math.sin(phase)
+            q[ay] += 0.4 * (1.0 - math.cos(phase))
+            q[ayaw] += 0.3 * math.sin(phase)
+        placed = round(len(keys) * k / (n - 1) * 0.8)
+        status = np.zeros(len(keys), dtype=np.int8)
+        for j in range(placed):
+            part = scene.parts[keys[j]]
+            pose = scene.designed_pose(keys[j])
+            q[part.qpos_adr:part.qpos_adr + 3] = pose.pos
+            q[part.qpos_adr + 3:part.qpos_adr + 7] = pose.quat
+            status[j] = 3
+        rows.append({
+            "t": t, "qpos": q, "eq_active": np.zeros(m.neq, dtype=bool),
+            "eq_obj1id": m.eq_obj1id.copy(), "eq_obj2id": m.eq_obj2id.copy(),
+            "eq_data": m.eq_data.copy(),
+            "robot_states": np.array([a_codes[(k // 10 + i) % 4] for i in range(assemblers)]
+                                     + [d_codes[(k // 10 + i) % 4] for i in range(deliverers)]),
+            "centres": centres + 0.2 * math.sin(t), "part_status": status,
+            "parts_placed": placed})
+    np.savez(folder / "states.npz", **{key: np.array([r[key] for r in rows]) for key in rows[0]})
+    (folder / "summary.json").write_text(json.dumps(
+        {"structure": truss.name, "world": "physics", "parts_required": len(keys)}))
+    (folder / "run.json").write_text(json.dumps(
+        {"structure": truss.to_dict(), "structure_name": truss.name, "world": "physics",
+         "config": {"dim": 2, "assemblers": assemblers, "deliverers": deliverers}}))
+    return folder
+
+
+def bare_fps(run_dir: Path, size: tuple[int, int], frames: int) -> float:
+    """update_scene + render of the recorded poses, nothing else (same flags and camera)."""
+    import mujoco
+
+    from trussim.render.runs import open_run
+
+    run = open_run(run_dir)
+    model = mujoco.MjModel.from_binary_path(str(run.scene_path))
+    states = run.states()
+    data = mujoco.MjData(model)
+    model.vis.quality.offsamples = 0
+    w, h = size
+    r = mujoco.Renderer(model, h, w)
+    r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+    r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "overview")
+    t = time.perf_counter()
+    for k in range(frames):
+        data.qpos[:] = states.qpos[k % len(states)]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_camlight(model, data)
+        r.update_scene(data, cam)
+        r.render()
+    wall = time.perf_counter() - t
+    r.close()
+    return frames / wall
+
+
+def run(out: Callable[[str], object] = print, size: tuple[int, int] = (640, 480),
+        seconds: float = 4.0) -> dict[str, float]:
+    from trussim.render.movie import render_run
+
+    fps = 30.0
+    with tempfile.TemporaryDirectory(prefix="trussim-render-bench-") as tmp:
+        folder = synthetic_run(Path(tmp) / "run", seconds=seconds)
+        frames = round(seconds * fps) + 1
+        bare_fps(folder, size, 5)  # warm up: shader compilation, caches
+        bare = bare_fps(folder, size, frames)
+        result = render_run(folder, Path(tmp) / "bench.mp4", size=size, fps=fps,
+                            timelapse=1.0, notice=None)
+        pipe = result.frames / result.wall_s
+    w, h = size
+    out(f"render a-bridge-3d 4+4 robots at {w}x{h} (MSAA, shadows, reflections off)")
+    out(f"  bare mujoco.Renderer      {bare:7.1f} frames/s")
+    out(f"  replay pipeline (overlays, caption, libx264)  {pipe:7.1f} frames/s  "
+        f"x{pipe / bare:.2f} the bare renderer ({result.frames} frames)")
+    return {"bare_fps": bare, "pipeline_fps": pipe, "ratio": pipe / bare}
+
+
+if __name__ == "__main__":
+    run()

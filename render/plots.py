@@ -1,0 +1,142 @@
+"""Time plots of one run folder (kinematic or physics): :func:`plot_run`.
+
+* ``masses.png``: each assembler's normalised region mass during the coverage phase, with the
+  equal share (1 with the masses normalised as in Eq. 5: the target of equal-mass coverage);
+* ``demand.png``: each assembler's demanding mass (unplaced, unpromised parts of its region)
+  over construction, like the paper's Fig. 2;
+* ``cost.png``: the coverage cost H per coverage tick;
+* ``parts_placed.png``: parts placed over time.
+
+The first three need ``trace.npz`` (a kinematic run, or a physics run that writes one); parts
+placed comes from ``trace.npz`` or ``states.npz``. A plot whose data the folder lacks is
+skipped and reported, never drawn empty.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from trussim.errors import ConfigError
+from trussim.render.figures import robot_colour, save_figure
+from trussim.render.runs import PLACED, Run, open_run
+
+PLOTS = ("masses.png", "demand.png", "cost.png", "parts_placed.png")
+
+
+@dataclass
+class PlotResult:
+    written: list[Path] = field(default_factory=list)
+    skipped: dict[str, str] = field(default_factory=dict)
+    """File name -> why it was not drawn."""
+
+
+def _figure(title: str, ylabel: str, xlabel: str = "time [s]"):
+    fig = Figure(figsize=(6.4, 3.8), dpi=110)
+    ax = fig.add_subplot(1, 1, 1)
+    ax.set_title(title, fontsize=10)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(True, lw=0.3, alpha=0.6)
+    return fig, ax
+
+
+def _finish(fig: Figure, ax, path: Path, legend: bool = True) -> Path:
+    if legend and ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, ncol=2 if len(ax.lines) > 6 else 1, loc="best")
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def _coverage_times(run: Run, n: int) -> tuple[np.ndarray, str]:
+    steps = int(run.summary.get("coverage_steps") or 0)
+    duration = float(run.summary.get("coverage_time") or 0.0)
+    if steps > 0 and duration > 0:
+        return np.arange(n) * (duration / steps), "coverage time [s]"
+    return np.arange(n, dtype=float), "coverage tick"
+
+
+def _masses(run: Run, trace: dict, path: Path) -> Path:
+    m = np.asarray(trace["coverage_masses"], dtype=float)
+    t, xlabel = _coverage_times(run, len(m))
+    fig, ax = _figure(f"{run.name}: region masses during coverage", "normalised mass M_i",
+                      xlabel)
+    for i in range(m.shape[1]):
+        ax.plot(t, m[:, i], color=robot_colour(i), lw=1.4, label=f"assembler {i}")
+    share = float(m.sum(axis=1).mean() / m.shape[1])  # masses are normalised: share = 1
+    ax.axhline(share, color="#444444", ls="--", lw=1.0, label=f"equal share ({share:.3g})")
+    return _finish(fig, ax, path)
+
+
+def _demand(run: Run, trace: dict, path: Path) -> Path:
+    d = np.asarray(trace["demand"], dtype=float)
+    t = np.asarray(trace["t"], dtype=float)
+    fig, ax = _figure(f"{run.name}: demanding mass per assembler", "demand D_i [parts]")
+    for i in range(d.shape[1]):
+        ax.step(t, d[:, i], where="post", color=robot_colour(i), lw=1.2, label=f"assembler {i}")
+    return _finish(fig, ax, path)
+
+
+def _cost(run: Run, trace: dict, path: Path) -> Path:
+    h = np.asarray(trace["coverage_cost"], dtype=float)
+    t, xlabel = _coverage_times(run, len(h))
+    fig, ax = _figure(f"{run.name}: coverage cost H", "H", xlabel)
+    ax.plot(t, h, color="#1f3b73", lw=1.5)
+    if np.all(h > 0) and h.max() / h.min() > 50:
+        ax.set_yscale("log")
+    return _finish(fig, ax, path, legend=False)
+
+
+def _placed(run: Run, t: np.ndarray, placed: np.ndarray, path: Path) -> Path:
+    total = int(run.summary.get("parts_required") or 0)
+    fig, ax = _figure(f"{run.name}: parts placed", "parts placed")
+    ax.step(t, placed, where="post", color="#2a7f3f", lw=1.6, label="placed")
+    if total:
+        ax.axhline(total, color="#444444", ls="--", lw=1.0, label=f"required ({total})")
+    return _finish(fig, ax, path)
+
+
+def _placed_series(run: Run, trace: dict | None) -> tuple[np.ndarray, np.ndarray] | None:
+    if run.kind == "physics":
+        st = run.states()
+        return st.t, np.asarray(st.parts_placed)
+    if trace is None:
+        return None
+    if "slot_placed" in trace:
+        return trace["t"], trace["slot_placed"].sum(axis=1)
+    if "part_status" in trace:
+        return trace["t"], (trace["part_status"] == PLACED).sum(axis=1)
+    return None
+
+
+def plot_run(run_dir: str | os.PathLike, out_dir: str | os.PathLike) -> PlotResult:
+    """Write the PNGs of :data:`PLOTS` that the run folder has data for into ``out_dir``."""
+    run = open_run(run_dir)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a folder")
+    trace = run.trace()
+    placed = _placed_series(run, trace)  # reads states.npz of a physics run: checked first
+    out.mkdir(parents=True, exist_ok=True)
+    result = PlotResult()
+    jobs = (("masses.png", ("coverage_masses",), _masses),
+            ("demand.png", ("demand", "t"), _demand),
+            ("cost.png", ("coverage_cost",), _cost))
+    for name, keys, draw in jobs:
+        missing = [k for k in keys if trace is None or k not in trace]
+        if missing:
+            where = "no trace.npz" if trace is None else f"trace.npz lacks {', '.join(missing)}"
+            result.skipped[name] = where
+        elif len(trace[keys[0]]) == 0:
+            result.skipped[name] = f"{keys[0]} is empty"
+        else:
+            result.written.append(draw(run, trace, out / name))
+    if placed is None:
+        result.skipped["parts_placed.png"] = "no record of placed parts"
+    else:
+        result.written.append(_placed(run, *placed, out / "parts_placed.png"))
+    return result

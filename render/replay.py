@@ -1,0 +1,316 @@
+"""Replaying a physics run folder with ``mujoco.Renderer``: poses only, never ``mj_step``.
+
+Per video frame at sim time tau: qpos interpolated from ``states.npz``
+(:mod:`trussim.render.interp`), welds (``eq_active``, ``eq_obj1id/2id``, ``eq_data``) of the
+nearest earlier record, then ``mj_kinematics`` + ``mj_comPos`` + ``mj_camlight`` (all a
+picture needs; no dynamics), the scene, the overlays of :mod:`trussim.render.overlays`, and
+the caption. Identical inputs give identical frames.
+
+Default quality ``fast``: MSAA, shadows and reflections off (the CPU rasteriser, llvmpipe,
+spends most of its time on them); ``high`` turns them on.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from trussim.errors import ConfigError
+from trussim.models.density import target_density
+from trussim.render.caption import Captioner
+from trussim.render.figures import voronoi_cells
+from trussim.render.interp import QposInterpolator, earlier_index, lerp_rows
+from trussim.render.overlays import (
+    GeomSink,
+    built_slots,
+    draw_carried,
+    draw_ghosts,
+    draw_regions,
+    draw_robots,
+    part_layout,
+    robot_marks,
+)
+from trussim.render.runs import Run
+from trussim.render.style import legend_entries
+
+QUALITIES = ("fast", "high")
+CAMERA_PRESETS = ("overview", "orbit", "top", "follow:<robot>")
+ORBIT_PERIOD = 24.0
+"""Video seconds per turn of the orbit camera."""
+FOLLOW_DISTANCE = 4.0
+
+
+def gl_error(exc: BaseException) -> ConfigError:
+    from trussim.render import GL_BACKEND
+
+    why = f"{type(exc).__name__}: {exc}"
+    if GL_BACKEND is None:
+        return ConfigError(
+            f"cannot open an offscreen OpenGL context ({why}): mujoco was imported before "
+            "MUJOCO_GL was set, so it uses GLFW, which needs a display; set MUJOCO_GL=egl in "
+            "the environment (or import trussim.render before mujoco)")
+    return ConfigError(
+        f"cannot open an offscreen OpenGL context (MUJOCO_GL={GL_BACKEND!r}: {why}); install "
+        "EGL and Mesa (Debian/Ubuntu: apt-get install libegl1 libgl1-mesa-dri) or install "
+        "OSMesa (libosmesa6) and set MUJOCO_GL=osmesa")
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    name: str
+    robot: str | None = None
+
+
+def parse_camera(text: str) -> CameraSpec:
+    """'overview', 'orbit', 'top' or 'follow:<robot>' (syntax only; robots are checked later)."""
+    text = str(text).strip()
+    if text in ("overview", "orbit", "top"):
+        return CameraSpec(text)
+    m = re.fullmatch(r"follow:((?:assembler|deliverer)\d+)", text)
+    if m:
+        return CameraSpec("follow", m.group(1))
+    raise ConfigError(f"--camera {text!r}: choose one of {', '.join(CAMERA_PRESETS)} "
+                      "(e.g. follow:assembler0)")
+
+
+def load_model(path: Path) -> mujoco.MjModel:
+    try:
+        return mujoco.MjModel.from_binary_path(str(path))
+    except Exception as exc:  # MuJoCo reports a bad file as ValueError or its own error
+        raise ConfigError(f"{path}: not a readable MuJoCo model ({exc})") from None
+
+
+class PhysicsReplay:
+    """Frames of one physics run at any sim time (a frame source for the movie writer)."""
+
+    def __init__(self, run: Run, size: tuple[int, int] = (640, 480),
+                 camera: CameraSpec | None = None, quality: str = "fast",
+                 overlays: bool = True, caption: bool = True):
+        if quality not in QUALITIES:
+            raise ConfigError(f"--quality {quality!r}: choose one of {', '.join(QUALITIES)}")
+        self.run = run
+        self.size = size
+        self.quality = quality
+        self.overlays = overlays
+        self.camera_spec = camera or CameraSpec("overview")
+        model = load_model(run.scene_path)
+        states = run.states()
+        where = run.path / "states.npz"
+        if states.qpos.shape[1] != model.nq:
+            raise ConfigError(f"{where}: qpos has {states.qpos.shape[1]} columns but "
+                              f"{run.scene_path.name} has nq = {model.nq}")
+        if states.eq is not None and states.eq["eq_active"].shape[1] != model.neq:
+            raise ConfigError(f"{where}: weld arrays have {states.eq['eq_active'].shape[1]} "
+                              f"columns but the model has neq = {model.neq}")
+        model.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+        self.model, self.states = model, states
+        self.data = mujoco.MjData(model)
+        self.interp = QposInterpolator(model, states.t, states.qpos)
+        self.t0, self.t1 = float(states.t[0]), float(states.t[-1])
+        self.apply(self.t0)
+        self.marks = robot_marks(model, self.data)
+        self.n_assemblers = sum(mk.kind == "assembler" for mk in self.marks)
+        self._check_shapes(where)
+        self.layout = None
+        truss = run.truss
+        if truss is not None:
+            self.layout = part_layout(model, truss)
+            ps = states.part_status
+            if self.layout is not None and ps is not None and ps.shape[1] != len(truss.slots):
+                raise ConfigError(f"{where}: part_status has {ps.shape[1]} columns, the "
+                                  f"structure has {len(truss.slots)} parts")
+        self.total = int(run.summary.get("parts_required")
+                         or (len(truss.slots) if truss is not None else 0)
+                         or (0 if states.part_status is None else states.part_status.shape[1]))
+        self.bounds = self._region_bounds(truss)
+        self._check_camera()
+        self.captioner = Captioner(*size, self._legend()) if caption else None
+        self._renderer: mujoco.Renderer | None = None
+        self._cells_key: bytes | None = None
+        self._cells: list[np.ndarray] = []
+
+    # -- checks ------------------------------------------------------------------------
+
+    def _check_shapes(self, where: Path) -> None:
+        st = self.states
+        n_robots = len(self.marks)
+        if st.robot_states is not None and st.robot_states.shape[1] != n_robots:
+            raise ConfigError(f"{where}: robot_states has {st.robot_states.shape[1]} columns, "
+                              f"the model has {n_robots} robots")
+        if st.centres is not None and (st.centres.shape[1] != self.n_assemblers
+                                       or st.centres.shape[2] < 2):
+            raise ConfigError(f"{where}: centres has shape {st.centres.shape[1:]} per frame; "
+                              f"expected ({self.n_assemblers}, 2)")
+
+    def robot_names(self) -> list[str]:
+        return [f"{mk.kind}{mk.index}" for mk in self.marks]
+
+    def _check_camera(self) -> None:
+        spec = self.camera_spec
+        if spec.name == "follow":
+            names = self.robot_names()
+            if spec.robot not in names:
+                raise ConfigError(f"--camera follow:{spec.robot}: no such robot in this run; "
+                                  f"robots: {', '.join(names) or 'none'}")
+            self._follow = next(mk for mk in self.marks if f"{mk.kind}{mk.index}" == spec.robot)
+
+    def _region_bounds(self, truss) -> tuple[np.ndarray, np.ndarray] | None:
+        if truss is not None:
+            site = target_density(truss, 2).site
+            return site.lower[:2], site.upper[:2]
+        if self.states.centres is None:
+            return None
+        c = self.states.centres.reshape(-1, self.states.centres.shape[2])[:, :2]
+        return c.min(axis=0) - 2.0, c.max(axis=0) + 2.0
+
+    def _legend(self) -> list:
+        rs = self.states.robot_states
+        if rs is None:
+            return []
+        na = self.n_assemblers
+        return [("assemblers", legend_entries("assembler", rs[:, :na].ravel()), "o"),
+                ("deliverers", legend_entries("deliverer", rs[:, na:].ravel()), "s")]
+
+    # -- state ---------------------------------------------------------------------------
+
+    def apply(self, tau: float) -> int:
+        """Put the recorded state at sim time tau into data (and the weld targets into the
+        model); returns the index of the nearest earlier record."""
+        st, m, d = self.states, self.model, self.data
+        d.qpos[:] = self.interp.at(tau)
+        i = earlier_index(st.t, tau)
+        if st.eq is not None:
+            d.eq_active[:] = st.eq["eq_active"][i]
+            m.eq_obj1id[:] = st.eq["eq_obj1id"][i]
+            m.eq_obj2id[:] = st.eq["eq_obj2id"][i]
+            w = min(m.eq_data.shape[1], st.eq["eq_data"].shape[2])
+            m.eq_data[:, :w] = st.eq["eq_data"][i][:, :w]
+        d.time = tau
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_camlight(m, d)
+        return i
+
+    def decorate(self, scene: mujoco.MjvScene, tau: float, i: int) -> None:
+        """Append the overlays for sim time tau (record i) to ``scene``."""
+        if not self.overlays:
+            return
+        st = self.states
+        sink = GeomSink(scene)
+        if st.centres is not None and self.bounds is not None:
+            centres = lerp_rows(st.centres, st.t, tau)[:, :2]
+            key = np.round(centres, 4).tobytes()
+            if key != self._cells_key:
+                self._cells = voronoi_cells(*self.bounds, centres)
+                self._cells_key = key
+            draw_regions(sink, self._cells, centres)
+        codes = None if st.robot_states is None else st.robot_states[i]
+        draw_robots(sink, self.data, self.marks, codes)
+        if self.layout is not None:
+            draw_ghosts(sink, self.layout, built_slots(self.layout, self.data),
+                        line_width=max(1.0, self.size[1] / 320))
+            draw_carried(sink, self.layout, self.data,
+                         None if st.part_status is None else st.part_status[i])
+
+    # -- pictures ------------------------------------------------------------------------
+
+    @property
+    def renderer(self) -> mujoco.Renderer:
+        if self._renderer is None:
+            w, h = self.size
+            vis = self.model.vis
+            vis.global_.offwidth = max(int(vis.global_.offwidth), w)
+            vis.global_.offheight = max(int(vis.global_.offheight), h)
+            if self.quality == "fast":
+                vis.quality.offsamples = 0
+            try:
+                r = mujoco.Renderer(self.model, h, w)
+            except Exception as exc:  # no EGL/OSMesa/display: one clear message
+                raise gl_error(exc) from None
+            on = self.quality == "high"
+            r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = on
+            r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = on
+            self._renderer = r
+        return self._renderer
+
+    def camera(self, video_time: float) -> mujoco.MjvCamera:
+        m = self.model
+        cam = mujoco.MjvCamera()
+        spec = self.camera_spec
+        if spec.name in ("overview", "top"):
+            cid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, spec.name)
+            if cid >= 0:
+                cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+                cam.fixedcamid = cid
+                return cam
+        mujoco.mjv_defaultFreeCamera(m, cam)
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        if spec.name == "top":
+            cam.elevation = -90.0
+            cam.azimuth = 90.0
+        elif spec.name == "orbit":
+            cam.lookat[:] = m.stat.center
+            cam.distance = 1.9 * m.stat.extent
+            cam.elevation = -28.0
+            cam.azimuth = 90.0 + 360.0 * video_time / ORBIT_PERIOD
+        elif spec.name == "follow":
+            cam.lookat[:] = self.data.xpos[self._follow.body_id] + [0.0, 0.0, 0.6]
+            cam.distance = FOLLOW_DISTANCE
+            cam.elevation = -30.0
+            cam.azimuth = 120.0
+        return cam
+
+    def caption_text(self, tau: float, i: int) -> str:
+        placed = int(self.states.parts_placed[i])
+        return f"{self.run.name}   t = {tau:.1f} s   parts placed {placed}/{self.total}"
+
+    def frame(self, tau: float, video_time: float = 0.0) -> np.ndarray:
+        r = self.renderer
+        i = self.apply(tau)
+        r.update_scene(self.data, self.camera(video_time))
+        self.decorate(r.scene, tau, i)
+        img = r.render()
+        if self.captioner is not None:
+            img = self.captioner.apply(img, self.caption_text(tau, i))
+        return img
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def view(replay: PhysicsReplay, timelapse: float) -> None:
+    """Play the run in ``mujoco.viewer`` (passive) at ``timelapse`` sim seconds per second,
+    with the overlays in the viewer's user scene; returns when the window is closed."""
+    import time
+
+    if not has_display():
+        raise ConfigError("--viewer: no display available (DISPLAY and WAYLAND_DISPLAY are "
+                          "unset); write a video with --out FILE.mp4 instead")
+    import mujoco.viewer
+
+    try:
+        handle = mujoco.viewer.launch_passive(replay.model, replay.data)
+    except Exception as exc:
+        raise ConfigError(f"--viewer: cannot open the MuJoCo viewer ({exc})") from None
+    with handle as v:
+        start = time.perf_counter()
+        while v.is_running():
+            wall = time.perf_counter() - start
+            tau = min(replay.t0 + wall * timelapse, replay.t1)
+            with v.lock():
+                i = replay.apply(tau)
+                v.user_scn.ngeom = 0
+                replay.decorate(v.user_scn, tau, i)
+            v.sync()
+            time.sleep(1.0 / 60.0)

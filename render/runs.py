@@ -1,0 +1,207 @@
+"""Reading run folders for pictures: checked once here, so a bad folder gives one clear error.
+
+A run folder (:mod:`trussim.envs.runfolder`) is *kinematic* when it holds ``trace.npz`` and no
+``scene.mjb``, *physics* when it holds ``scene.mjb`` and ``states.npz``. Nothing here steps a
+simulation: replays only read what the run recorded.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from trussim.errors import ConfigError, TrussimError
+from trussim.models.truss import Truss, parse_structure
+
+SUMMARY, RUN_INFO, TRACE, STATES, SCENE = (
+    "summary.json", "run.json", "trace.npz", "states.npz", "scene.mjb")
+PLACED = 3
+"""Ledger code of a placed part (0 depot, 1 carried, 2 held, 3 placed, 4 lost)."""
+EQ_KEYS = ("eq_active", "eq_obj1id", "eq_obj2id", "eq_data")
+
+
+def read_npz(path: Path) -> dict[str, np.ndarray]:
+    """Every array of an .npz, read now (a truncated or corrupt file fails here, not later)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: np.asarray(z[k]) for k in z.files}
+    except Exception as exc:  # zipfile, pickle, CRC and OS errors all mean the same here
+        raise ConfigError(f"{path}: not a readable .npz file ({type(exc).__name__}: {exc})"
+                          ) from None
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        obj = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{path}: not a readable JSON file ({exc})") from None
+    if not isinstance(obj, dict):
+        raise ConfigError(f"{path}: expected a JSON object")
+    return obj
+
+
+@dataclass(frozen=True, eq=False)
+class PhysicsStates:
+    """The recorded states of a physics run (see the module docstring of replay)."""
+
+    t: np.ndarray
+    qpos: np.ndarray
+    robot_states: np.ndarray | None
+    centres: np.ndarray | None
+    part_status: np.ndarray | None
+    parts_placed: np.ndarray
+    eq: dict[str, np.ndarray] | None
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+def _times(t: np.ndarray, where: Path) -> np.ndarray:
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or len(t) == 0:
+        raise ConfigError(f"{where}: 't' must be a non-empty 1-D array, got shape {t.shape}")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
+        raise ConfigError(f"{where}: 't' must be finite and non-decreasing")
+    return t
+
+
+def _rows(arrays: dict, key: str, n: int, where: Path, ndim: int) -> np.ndarray | None:
+    if key not in arrays:
+        return None
+    a = arrays[key]
+    if a.ndim != ndim or a.shape[0] != n:
+        raise ConfigError(f"{where}: '{key}' has shape {a.shape}; expected {ndim} dimensions "
+                          f"with {n} rows (one per recorded time)")
+    return a
+
+
+def check_states(arrays: dict[str, np.ndarray], where: Path) -> PhysicsStates:
+    """Shapes checked against each other; a missing optional key turns its overlay off."""
+    for key in ("t", "qpos"):
+        if key not in arrays:
+            raise ConfigError(f"{where}: missing array '{key}' (has: {', '.join(arrays) or '-'})")
+    t = _times(arrays["t"], where)
+    n = len(t)
+    qpos = _rows(arrays, "qpos", n, where, 2)
+    if not np.all(np.isfinite(qpos)):
+        raise ConfigError(f"{where}: 'qpos' holds NaN or infinite values")
+    present = [k for k in EQ_KEYS if k in arrays]
+    if present and len(present) != len(EQ_KEYS):
+        raise ConfigError(f"{where}: weld arrays must come together ({', '.join(EQ_KEYS)}); "
+                          f"has only {', '.join(present)}")
+    eq = None
+    if present:
+        eq = {k: _rows(arrays, k, n, where, 3 if k == "eq_data" else 2) for k in EQ_KEYS}
+        widths = {eq[k].shape[1] for k in EQ_KEYS}
+        if len(widths) != 1:
+            raise ConfigError(f"{where}: weld arrays disagree on the number of welds")
+    part_status = _rows(arrays, "part_status", n, where, 2)
+    placed = _rows(arrays, "parts_placed", n, where, 1)
+    if placed is None:
+        placed = (np.zeros(n, dtype=int) if part_status is None
+                  else (part_status == PLACED).sum(axis=1))
+    return PhysicsStates(t=t, qpos=qpos, robot_states=_rows(arrays, "robot_states", n, where, 2),
+                         centres=_rows(arrays, "centres", n, where, 3),
+                         part_status=part_status, parts_placed=np.asarray(placed), eq=eq)
+
+
+@dataclass(frozen=True, eq=False)
+class Run:
+    """One run folder, checked: its kind, summary and run.json."""
+
+    path: Path
+    kind: str
+    """``"physics"`` or ``"kinematic"``."""
+    summary: dict
+    info: dict
+
+    @cached_property
+    def truss(self) -> Truss | None:
+        """The structure from run.json (None where run.json has none)."""
+        data = self.info.get("structure")
+        if not isinstance(data, dict):
+            return None
+        try:
+            return parse_structure(data, source=str(self.path / RUN_INFO))
+        except TrussimError as exc:
+            raise ConfigError(f"{self.path / RUN_INFO}: bad 'structure': {exc}") from None
+
+    @property
+    def name(self) -> str:
+        return str(self.summary.get("structure") or self.info.get("structure_name")
+                   or self.path.name)
+
+    @property
+    def dim(self) -> int:
+        return int(self.info.get("config", {}).get("dim", 2))
+
+    def trace(self) -> dict[str, np.ndarray] | None:
+        """trace.npz, checked for the keys every picture needs (None if absent)."""
+        path = self.path / TRACE
+        if not path.exists():
+            return None
+        arrays = read_npz(path)
+        for key in ("t", "positions", "states"):
+            if key not in arrays:
+                raise ConfigError(f"{path}: missing array '{key}'")
+        n = len(_times(arrays["t"], path))
+        for key in ("positions", "states", "centres", "part_status", "slot_placed", "demand",
+                    "masses"):
+            if key in arrays and arrays[key].shape[:1] != (n,):
+                raise ConfigError(f"{path}: '{key}' has {arrays[key].shape[0]} rows, 't' {n}")
+        return arrays
+
+    def states(self) -> PhysicsStates:
+        path = self.path / STATES
+        if not path.exists():
+            raise ConfigError(f"{self.path}: physics run folder without {STATES}")
+        return check_states(read_npz(path), path)
+
+    @property
+    def scene_path(self) -> Path:
+        return self.path / SCENE
+
+
+def open_run(path: str | os.PathLike) -> Run:
+    """Check that ``path`` is a run folder and say which kind; one ConfigError otherwise."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"run folder {path} does not exist")
+    if not path.is_dir():
+        raise ConfigError(f"run folder {path} is not a folder")
+    if not (path / SUMMARY).exists():
+        raise ConfigError(f"{path} is not a run folder (no {SUMMARY}); make one with "
+                          "`trussim build STRUCTURE --out DIR`")
+    summary = _read_json(path / SUMMARY)
+    info = _read_json(path / RUN_INFO) if (path / RUN_INFO).exists() else {}
+    if (path / SCENE).exists() or (path / STATES).exists():
+        for need in (SCENE, STATES):
+            if not (path / need).exists():
+                raise ConfigError(f"{path}: physics run folder without {need}")
+        kind = "physics"
+    elif (path / TRACE).exists():
+        kind = "kinematic"
+    else:
+        raise ConfigError(f"{path}: neither {TRACE} (kinematic run) nor {SCENE} + {STATES} "
+                          "(physics run); nothing to draw")
+    return Run(path=path, kind=kind, summary=summary, info=info)
+
+
+def frame_times(t0: float, t1: float, fps: float, timelapse: float) -> np.ndarray:
+    """Video frame k shows sim time t0 + k * timelapse / fps, up to t1 (frame 0 at t0)."""
+    dt = timelapse / fps
+    n = int(np.floor((t1 - t0) / dt + 1e-9)) + 1
+    return t0 + dt * np.arange(max(n, 1))
+
+
+AUTO_VIDEO_SECONDS = 20.0
+
+
+def auto_timelapse(duration: float, seconds: float = AUTO_VIDEO_SECONDS) -> float:
+    """Default timelapse: the whole run in about ``seconds`` of video, never slow motion."""
+    return max(1.0, float(duration) / seconds)
