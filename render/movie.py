@@ -38,6 +38,8 @@ class FrameSource(Protocol):
     t1: float
     size: tuple[int, int]
 
+    def prepare(self) -> None: ...
+
     def frame(self, tau: float, video_time: float = 0.0) -> np.ndarray: ...
 
     def close(self) -> None: ...
@@ -93,6 +95,7 @@ def render_run(run_dir: str | os.PathLike, out: str | os.PathLike | None = None,
     wall0 = time.perf_counter()
     source = open_source(run, size, camera, quality)
     try:
+        source.prepare()
         lapse = timelapse or auto_timelapse(source.t1 - source.t0)
         times = frame_times(source.t0, source.t1, fps, lapse)
         last = None

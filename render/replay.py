@@ -39,6 +39,7 @@ from trussim.render.runs import Run
 from trussim.render.style import legend_entries
 
 QUALITIES = ("fast", "high")
+LAYERS = frozenset({"regions", "robots", "ghosts", "carried"})
 CAMERA_PRESETS = ("overview", "orbit", "top", "follow:<robot>")
 ORBIT_PERIOD = 24.0
 """Video seconds per turn of the orbit camera."""
@@ -90,13 +91,17 @@ class PhysicsReplay:
 
     def __init__(self, run: Run, size: tuple[int, int] = (640, 480),
                  camera: CameraSpec | None = None, quality: str = "fast",
-                 overlays: bool = True, caption: bool = True):
+                 layers: frozenset[str] = LAYERS, caption: bool = True):
         if quality not in QUALITIES:
             raise ConfigError(f"--quality {quality!r}: choose one of {', '.join(QUALITIES)}")
         self.run = run
         self.size = size
         self.quality = quality
-        self.overlays = overlays
+        unknown = set(layers) - LAYERS
+        if unknown:
+            raise ConfigError(f"unknown overlay layers {sorted(unknown)}; layers: "
+                              f"{', '.join(sorted(LAYERS))}")
+        self.layers = frozenset(layers)
         self.camera_spec = camera or CameraSpec("overview")
         model = load_model(run.scene_path)
         states = run.states()
@@ -198,26 +203,30 @@ class PhysicsReplay:
 
     def decorate(self, scene: mujoco.MjvScene, tau: float, i: int) -> None:
         """Append the overlays for sim time tau (record i) to ``scene``."""
-        if not self.overlays:
-            return
-        st = self.states
+        st, on = self.states, self.layers
         sink = GeomSink(scene)
-        if st.centres is not None and self.bounds is not None:
+        if "regions" in on and st.centres is not None and self.bounds is not None:
             centres = lerp_rows(st.centres, st.t, tau)[:, :2]
             key = np.round(centres, 4).tobytes()
             if key != self._cells_key:
                 self._cells = voronoi_cells(*self.bounds, centres)
                 self._cells_key = key
             draw_regions(sink, self._cells, centres)
-        codes = None if st.robot_states is None else st.robot_states[i]
-        draw_robots(sink, self.data, self.marks, codes)
-        if self.layout is not None:
+        if "robots" in on:
+            codes = None if st.robot_states is None else st.robot_states[i]
+            draw_robots(sink, self.data, self.marks, codes)
+        if self.layout is not None and "ghosts" in on:
             draw_ghosts(sink, self.layout, built_slots(self.layout, self.data),
                         line_width=max(1.0, self.size[1] / 320))
+        if self.layout is not None and "carried" in on:
             draw_carried(sink, self.layout, self.data,
                          None if st.part_status is None else st.part_status[i])
 
     # -- pictures ------------------------------------------------------------------------
+
+    def prepare(self) -> None:
+        """Open the GL context now, so a missing EGL fails before any file is opened."""
+        _ = self.renderer
 
     @property
     def renderer(self) -> mujoco.Renderer:
@@ -236,6 +245,10 @@ class PhysicsReplay:
             r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = on
             r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = on
             self._renderer = r
+            # the first render with a camera differs by 1 in a few pixels from the next ones
+            # (measured on llvmpipe): spend it here, so frame 0 is what a re-render gives
+            r.update_scene(self.data, self.camera(0.0))
+            r.render()
         return self._renderer
 
     def camera(self, video_time: float) -> mujoco.MjvCamera:

@@ -171,6 +171,9 @@ class TopDown:
         self.title.set_text(f"{self.run.name}   t = {tau:.1f} s   parts placed "
                             f"{int(placed.sum())}/{self.total}")
 
+    def prepare(self) -> None:
+        """Nothing to open: matplotlib's Agg canvas needs no display."""
+
     def frame(self, tau: float, video_time: float = 0.0) -> np.ndarray:
         self.draw(tau)
         self.canvas.draw()

@@ -23,7 +23,7 @@ from trussim.errors import ConfigError
 from trussim.models.density import target_density
 from trussim.models.truss import Truss, load_structure
 
-WORLDS = ("kinematic",)
+WORLDS = ("kinematic", "physics")
 DEFAULT_STRUCTURE = "a-bridge-3d"
 
 
@@ -78,9 +78,12 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
           world: str = "kinematic", assemblers: int = 4, deliverers: int = 4,
           assembly_time: float = 5.0, speed: float = 1.0, comm_range: float = 10.0,
           policy: str = "local-max", order: str = "connected", dim: int = 2, seed: int = 0,
-          max_time: float = 100_000.0, out: str | os.PathLike | None = None,
+          max_time: float | None = None, out: str | os.PathLike | None = None,
           progress: Callable[[float], None] | None = None) -> dict:
-    """Build a structure and return its summary; with `out`, also write the run folder."""
+    """Build a structure and return its summary; with `out`, also write the run folder.
+
+    `max_time` defaults to 100000 s in the kinematic world and 3600 s in the physics world.
+    """
     truss = _truss(structure)
     if world not in WORLDS:
         raise ConfigError(f"unknown world {world!r}; choose one of {', '.join(WORLDS)}")
@@ -88,6 +91,13 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
     for name, value in (("assemblers", assemblers), ("deliverers", deliverers)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
             raise ConfigError(f"{name} must be an integer, got {value!r}")
+    if world == "physics":
+        return _build_physics(truss, assemblers=int(assemblers), deliverers=int(deliverers),
+                              comm_range=float(comm_range), policy=policy, order=order,
+                              seed=seed, max_time=3600.0 if max_time is None else max_time,
+                              out=out, progress=progress)
+    if max_time is None:
+        max_time = 100_000.0
     config = KinematicConfig(assemblers=int(assemblers), deliverers=int(deliverers),
                              assembly_time=float(assembly_time), speed=float(speed),
                              comm_range=float(comm_range), policy=policy, dim=int(dim),
@@ -107,6 +117,41 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
             dump_json(run_info, folder / "run.json")
             write_events(result.events, folder / "events.jsonl")
             write_npz(result.trace, folder / "trace.npz")
+
+        write_run_folder(out, fill)
+    if progress is not None:
+        progress(1.0)
+    return summary
+
+
+def _build_physics(truss: Truss, *, assemblers: int, deliverers: int, comm_range: float,
+                   policy: str, order: str, seed: int, max_time: float,
+                   out: str | os.PathLike | None, progress) -> dict:
+    from trussim.envs.physics import PhysicsConfig, PhysicsWorld
+
+    config = PhysicsConfig(assemblers=assemblers, deliverers=deliverers, policy=policy,
+                           order=order, comm_range=comm_range, max_time=float(max_time))
+    if out is not None:
+        check_out_dir(out)
+    world = PhysicsWorld(truss, config, np.random.default_rng(seed), progress=progress)
+    result = world.run()
+    summary = dict(result.summary, seed=seed)
+    if out is not None:
+        run_info = {"structure": truss.to_dict(), "structure_name": truss.name,
+                    "world": "physics", "seed": seed, "config": config.__dict__,
+                    "versions": versions(),
+                    "states_rate_hz": config.record_rate, "control_rate_hz": 50.0,
+                    "physics_dt": 0.002}
+
+        def fill(folder: Path) -> None:
+            dump_json(summary, folder / "summary.json")
+            dump_json(result.timing, folder / "timing.json")
+            dump_json(run_info, folder / "run.json")
+            dump_json(result.final_pose, folder / "final_pose.json")
+            write_events(result.events, folder / "events.jsonl")
+            write_npz(result.trace, folder / "trace.npz")
+            np.savez_compressed(folder / "states.npz", **result.states)
+            result.scene.save(folder / "scene.mjb")
 
         write_run_folder(out, fill)
     if progress is not None:

@@ -98,7 +98,7 @@ def make_parser() -> argparse.ArgumentParser:
     build = sub.add_parser("build", help="build a structure", formatter_class=fmt)
     build.add_argument("structure", metavar="STRUCTURE", nargs="?", default="a-bridge-3d",
                        help="built-in name or .toml/.json file")
-    build.add_argument("--world", choices=("kinematic",), default="kinematic",
+    build.add_argument("--world", choices=("kinematic", "physics"), default="kinematic",
                        help="which world carries the robots")
     build.add_argument("--assemblers", type=_positive_int, default=4,
                        help="assembling robots")
@@ -117,8 +117,9 @@ def make_parser() -> argparse.ArgumentParser:
     build.add_argument("--dim", type=int, choices=(2, 3), default=2,
                        help="2: ground robots, 3: free-flying robots (kinematic only)")
     build.add_argument("--seed", type=_seed, default=0, help="random seed")
-    build.add_argument("--max-time", type=_positive_float, default=100_000.0,
-                       help="give up after this much simulated construction time (s)")
+    build.add_argument("--max-time", type=_positive_float, default=None,
+                       help="give up after this much simulated time (s); default 100000 "
+                            "(kinematic), 3600 (physics)")
     build.add_argument("--out", metavar="DIR",
                        help="run folder (default: runs/<structure>-<world>-s<seed>)")
     build.add_argument("--json", action="store_true", help="print the summary as JSON")

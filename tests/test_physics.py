@@ -1,0 +1,145 @@
+"""The physics world: a scripted MuJoCo build of a 29-part portal by 2 + 2 robots.
+
+One build (about a minute on 2 cores) feeds every test here: its final pose against the
+golden file (never rewritten here: `python tests/update_golden.py` does that), its traces
+against the gates and speed limits, its replay files.
+"""
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from trussim.envs.ledger import CARRIED, DEPOT, HELD, PLACED
+from trussim.envs.physics import GRASP_GATE, PLACE_ANGLE_GATE, PLACE_GATE, TOP_PART_SPEED
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from physics_case import GOLDEN, run_case  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def build(tmp_path_factory):
+    out = tmp_path_factory.mktemp("physics") / "run"
+    summary, pose = run_case(out)
+    return out, summary, pose
+
+
+def test_the_portal_is_built_and_stands(build):
+    _, s, _ = build
+    assert s["completed"], s.get("reason")
+    assert s["parts_placed"] == s["parts_required"] == 29 and s["parts_lost"] == 0
+    assert s["max_position_error_mm"] <= 5.0
+    assert s["max_angle_error_deg"] <= 2.0
+    assert s["settle_movement_mm"] is not None and s["settle_movement_mm"] < 1.0
+    for key in ("construction_time", "mean_delivery_travel", "initial_demand_deviation",
+                "max_demand_deviation"):
+        assert key in s
+
+
+def test_final_pose_matches_the_golden_file(build):
+    _, _, pose = build
+    golden = json.loads(GOLDEN.read_text())
+    assert set(pose) == set(golden)
+    for key, want in golden.items():
+        got = pose[key]
+        assert got["placed"] and got["body"] == want["body"], key
+        assert np.allclose(got["position"], want["position"], atol=1e-6), key
+        assert np.allclose(got["quaternion"], want["quaternion"], atol=1e-5), key
+        assert got["position_error_m"] <= PLACE_GATE, key
+        assert got["angle_error_deg"] <= 2.0, key
+        assert np.allclose(got["designed_position"], want["designed_position"], atol=1e-12)
+
+
+def test_run_folder_holds_the_replay_files(build):
+    out, _, pose = build
+    for name in ("summary.json", "timing.json", "run.json", "events.jsonl", "trace.npz",
+                 "final_pose.json", "states.npz", "scene.mjb"):
+        assert (out / name).is_file(), name
+    model = mujoco.MjModel.from_binary_path(str(out / "scene.mjb"))
+    data = mujoco.MjData(model)
+    states = np.load(out / "states.npz")
+    assert states["qpos"].shape[1] == model.nq
+    data.qpos[:] = states["qpos"][-1]
+    mujoco.mj_kinematics(model, data)
+    for key, entry in pose.items():
+        body = model.body(entry["body"]).id
+        assert np.allclose(data.xpos[body], entry["position"], atol=1e-5), key
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["steps_per_s"] > 0
+
+
+def test_events_respect_the_gates(build):
+    out, _, _ = build
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    kinds = [e["event"] for e in events]
+    assert kinds.count("placed") == 29
+    for e in events:
+        if e["event"] in ("pickup", "handover"):
+            assert e["gate_mm"] <= 1e3 * GRASP_GATE, e
+        if e["event"] == "placed":
+            assert e["position_error_mm"] <= 1e3 * PLACE_GATE, e
+            assert e["angle_error_deg"] <= PLACE_ANGLE_GATE, e
+    assert sorted(e["slot"] for e in events if e["event"] == "placed") == sorted(
+        json.loads((out / "final_pose.json").read_text()))
+
+
+def test_parts_move_only_as_fast_as_robots_carry_them(build):
+    out, _, _ = build
+    states = np.load(out / "states.npz")
+    model = mujoco.MjModel.from_binary_path(str(out / "scene.mjb"))
+    data = mujoco.MjData(model)
+    pose = json.loads((out / "final_pose.json").read_text())
+    bodies = [model.body(entry["body"]).id for entry in pose.values()]
+    positions = []
+    for q in states["qpos"]:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        positions.append(data.xpos[bodies].copy())
+    positions = np.array(positions)
+    dt = np.diff(states["t"])
+    step = np.linalg.norm(np.diff(positions, axis=0), axis=2).max(axis=1)
+    assert np.all(step <= TOP_PART_SPEED * dt + 0.01)
+    assert step.max() > 0.01  # parts did travel
+
+
+def test_every_part_is_somewhere_at_every_frame(build):
+    out, _, _ = build
+    status = np.load(out / "states.npz")["part_status"]
+    assert np.isin(status, (DEPOT, CARRIED, HELD, PLACED)).all()
+    placed = (status == PLACED).sum(axis=1)
+    assert (np.diff(placed) >= 0).all() and placed[0] == 0 and placed[-1] == 29
+    assert ((status == CARRIED).sum(axis=1) <= 2).all()  # two deliverers
+    assert ((status == HELD).sum(axis=1) <= 2).all()  # two assemblers
+
+
+def test_weld_log_replays_the_weld_state(build):
+    out, _, _ = build
+    s = np.load(out / "states.npz")
+    assert len(s["weld_tick"]) >= 29 * 2
+    assert (np.diff(s["weld_tick"]) >= 0).all()
+    kinds = set(s["weld_kind"].tolist())
+    assert {"cradle", "hand", "structure", "release"} <= kinds
+    # at the end every part is held by at least one active weld
+    active = s["eq_active"][-1]
+    obj2 = s["eq_obj2id"][-1]
+    model = mujoco.MjModel.from_binary_path(str(out / "scene.mjb"))
+    pose = json.loads((out / "final_pose.json").read_text())
+    for entry in pose.values():
+        body = model.body(entry["body"]).id
+        assert active[obj2 == body].any(), entry["body"]
+
+
+def test_max_time_ends_the_run_with_a_complete_folder(tmp_path):
+    import trussim
+    from physics_case import STRUCTURE
+
+    out = tmp_path / "short"
+    s = trussim.build(STRUCTURE, world="physics", assemblers=2, deliverers=2, max_time=15.0,
+                      out=out)
+    assert not s["completed"] and s["reason"].startswith("max-time")
+    assert (out / "states.npz").is_file() and (out / "final_pose.json").is_file()
+    assert math.isfinite(s["simulated_time"])
