@@ -28,7 +28,8 @@ class Box:
         return Box(self.xmin - margin, self.xmax + margin, self.ymin - margin, self.ymax + margin)
 
     def contains(self, p: np.ndarray, tol: float = 0.0) -> bool:
-        return (self.xmin - tol < p[0] < self.xmax + tol) and (self.ymin - tol < p[1] < self.ymax + tol)
+        return (self.xmin - tol < p[0] < self.xmax + tol
+                and self.ymin - tol < p[1] < self.ymax + tol)
 
     def corners(self) -> list[np.ndarray]:
         return [np.array(c) for c in ((self.xmin, self.ymin), (self.xmax, self.ymin),
@@ -130,19 +131,19 @@ def drive_command(pose: np.ndarray, waypoint: np.ndarray, final: bool, yaw_goal:
     p = pose[:2]
     delta = waypoint - p
     dist = float(np.linalg.norm(delta))
-    if final:
-        v = params.gain * delta
-    else:
-        v = delta / max(dist, 1e-9) * params.max_speed
+    # the last leg is a position loop; before it, full speed along the path
+    v = params.gain * delta if final else delta / max(dist, 1e-9) * params.max_speed
     if final and dist < params.settle_radius:
         others = []  # at its goal a robot holds its place; the others go round it
-    for q in others:
-        away = p - q
-        d = float(np.linalg.norm(away))
-        if 1e-6 < d < params.give_way:
-            strength = params.push * (params.give_way - d) / params.give_way
-            tangent = np.array([away[1], -away[0]]) / d  # keep right to break symmetry
-            v = v + strength * (away / d + 0.5 * tangent)
+    if len(others) and params.give_way > 0:
+        away = p - np.asarray(others, dtype=float).reshape(-1, 2)
+        d = np.sqrt((away**2).sum(axis=1))
+        close = (d > 1e-6) & (d < params.give_way)
+        if close.any():
+            a, dc = away[close], d[close]
+            strength = params.push * (params.give_way - dc) / params.give_way
+            tangent = np.stack([a[:, 1], -a[:, 0]], axis=1)  # keep right to break symmetry
+            v = v + ((strength / dc)[:, None] * (a + 0.5 * tangent)).sum(axis=0)
     speed = float(np.linalg.norm(v))
     if speed > params.max_speed:
         v *= params.max_speed / speed

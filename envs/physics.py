@@ -52,7 +52,8 @@ from trussim.models.robots import BASE_RADIUS, BIT_GROUND, BIT_PARTS, BIT_ROBOT
 from trussim.models.scene import Scene, build_scene
 from trussim.models.truss import Truss
 
-CONTROL_DT = 0.02  # s: agents and skills run at 50 Hz
+CONTROL_DT = 0.02  # s: skills (bases, arms, gates) run at 50 Hz ...
+DECIDE_EVERY = 5  # ... and the agents decide every 5th tick (10 Hz)
 PHYSICS_SUBSTEPS = 10  # of 2 ms each
 ARRIVE_TOL = 0.03  # m, base at its navigation goal
 ARRIVE_YAW_TOL = math.radians(4.0)
@@ -72,8 +73,8 @@ SETTLE_TOL = 0.03  # rad or m between an arm's joints and their targets at rest
 ROBOT_CLEARANCE = 0.75  # m between the base centres of a working assembler and any other
 PARKED = 0.15  # m: a robot this close to its parking pose reports that pose as its position
 DELIVERER_LANE = 2.3  # m from the structure's footprint
-DOCK_SEPARATION = 0.9
-DOCK_TIMEOUT = 15.0  # s for the last 0.7 m into a dock before backing out and retrying  # m between the docks of two deliverers at the depot at once
+DOCK_SEPARATION = 0.9  # m between the docks of two deliverers at the depot at once
+DOCK_TIMEOUT = 15.0  # s for the last 0.7 m into a dock before backing out and retrying
 HANDOVER_OFFSET = 0.85  # m between an assembler and the deliverer that meets it
 STRUCTURE_CLEARANCE = 0.15  # m kept between a base and the structure's footprint
 
@@ -119,7 +120,7 @@ class _Nav:
         if self.pose is None:
             return True
         tol, yaw_tol = (DOCK_TOL, DOCK_YAW_TOL) if self.precise else (ARRIVE_TOL, ARRIVE_YAW_TOL)
-        if np.linalg.norm(base[:2] - self.pose[:2]) > tol:
+        if math.hypot(base[0] - self.pose[0], base[1] - self.pose[1]) > tol:
             return False
         return math.isnan(self.pose[2]) or abs(wrap(base[2] - self.pose[2])) < yaw_tol
 
@@ -238,7 +239,7 @@ class PhysicsWorld:
         return Pose.of_body(self.data, self.part_body(part))
 
     # -- the build ----------------------------------------------------------------------------
-    def run(self) -> PhysicsResult:  # noqa: C901 - the control loop reads best in one piece
+    def run(self) -> PhysicsResult:
         wall0 = time.perf_counter()
         cfg = self.config
         na, nd = cfg.assemblers, cfg.deliverers
@@ -269,6 +270,8 @@ class PhysicsWorld:
         inbox: list[list] = [[] for _ in range(na)]
         broadcasts = {i: a.broadcast(self.base_pose(A[i])[:2]) for i, a in enumerate(assemblers)}
         held_part = [-1] * na
+        a_cmds_last: list[Command] = []
+        d_cmds_last: list[Command] = []
         face: list[float | None] = [None] * na  # a yaw an assembler turns to for a grasp
         carried_part = [-1] * nd
         hand_weld = [r.weld_id for r in A]
@@ -373,10 +376,12 @@ class PhysicsWorld:
             a_xy = np.array(said[:na])
             d_xy = np.array(said[na:])
             r2 = cfg.comm_range
-            a_cmds: list[Command] = []
-            for i, agent in enumerate(assemblers):
-                near = [broadcasts[j] for j in range(na)
-                        if j != i and np.linalg.norm(a_xy[j] - a_xy[i]) <= r2]
+            hears_a = np.linalg.norm(a_xy[:, None] - a_xy[None], axis=2) <= r2
+            hears_d = np.linalg.norm(d_xy[:, None] - a_xy[None], axis=2) <= r2
+            decide = tick % DECIDE_EVERY == 0
+            a_cmds = a_cmds_last if not decide else []
+            for i, agent in enumerate(assemblers if decide else ()):
+                near = [broadcasts[j] for j in np.flatnonzero(hears_a[i]) if j != i]
                 busy = proc[i] is not None
                 arrived = a_goal[i] is None or (nav[i].done(bases[i]) and not busy)
                 obs = AssemblerObservation(
@@ -389,11 +394,10 @@ class PhysicsWorld:
                 broadcasts[i] = c.broadcast
             if initial_deviation is None:
                 initial_deviation = deviation()
-            d_cmds: list[Command] = []
-            for j, agent in enumerate(deliverers):
+            d_cmds = d_cmds_last if not decide else []
+            for j, agent in enumerate(deliverers if decide else ()):
                 k = na + j
-                near = [broadcasts[i] for i in range(na)
-                        if np.linalg.norm(a_xy[i] - d_xy[j]) <= r2]
+                near = [broadcasts[i] for i in np.flatnonzero(hears_d[j])]
                 at_depot = bool(np.linalg.norm(d_xy[j] - self.depot_point) < 2.0)
                 busy = proc[k] is not None
                 arrived = d_goal[j] is None or (nav[k].done(bases[k]) and not busy)
@@ -402,9 +406,10 @@ class PhysicsWorld:
                     carrying=self.ledger.carried_type(j), at_depot=at_depot,
                     depot_stock=self.ledger.stock() if at_depot else None, heard=tuple(near))
                 d_cmds.append(agent.step(obs))
-            for j, c in enumerate(d_cmds):
+            for c in d_cmds if decide else ():
                 for to, msg in c.messages:
                     inbox[to].append(msg)
+            a_cmds_last, d_cmds_last = a_cmds, d_cmds
 
             # -- commands to bodies ---------------------------------------------------------------
             for i, c in enumerate(a_cmds):
@@ -414,7 +419,7 @@ class PhysicsWorld:
                 if c.action == "approach":
                     slot = int(c.target)
                     set_nav(i, ("slot", slot), lambda i=i, slot=slot: approach_pose(i, slot))
-                elif c.action == "place" and nav[i].done(bases[i]):
+                elif c.action == "place" and held_part[i] >= 0 and nav[i].done(bases[i]):
                     proc[i] = _Procedure("place", "reach", part=held_part[i],
                                          slot=int(c.target), started=t)
                 elif c.goal is None:
@@ -431,7 +436,7 @@ class PhysicsWorld:
                     if part is not None:
                         reserved.add(part)
                         proc[k] = _Procedure("pickup", "staging", part=part, started=t)
-                elif c.action == "return":
+                elif c.action == "return" and carried_part[j] >= 0:
                     proc[k] = _Procedure("return", "staging", part=carried_part[j], started=t)
                 elif c.action == "handover":
                     i = int(c.target)
@@ -589,6 +594,9 @@ class PhysicsWorld:
                             weld("release", hand_weld[i])
                             self.ledger.place(i, p.slot)
                             self._solidify(p.part)
+                            weld_log.append((tick, "solidify", self.scene.parts[
+                                self.slot_keys[p.part]].geom_id, -1, -1,
+                                np.zeros(self.model.eq_data.shape[1])))
                             placement_errors.append((gate.position_error, gate.angle_error))
                             event("placed", robot=f"assembler{i}", part=p.part,
                                   slot=self.slot_keys[p.slot],
@@ -665,7 +673,7 @@ class PhysicsWorld:
             if self.progress is not None and tick % 250 == 0:
                 self.progress(self.ledger.placed_count() / self.ledger.total)
 
-            # -- faults and the end ------------------------------------------------------------------
+            # -- faults and the end ----------------------------------------------------------
             if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.isfinite(
                     d.qpos).all():
                 reason = "fault: MuJoCo reported a bad state (NaN or bad acceleration)"
@@ -876,7 +884,6 @@ class PhysicsWorld:
         return out
 
     def _final_pose(self) -> tuple[dict, float, float]:
-        d = self.data
         out = {}
         max_pos = max_ang = 0.0
         for k, s in enumerate(self.truss.slots):

@@ -12,16 +12,21 @@ import numpy as np
 
 
 def bracket(t: np.ndarray, tau: float) -> tuple[int, int, float]:
-    """(i, j, alpha): tau lies between t[i] and t[j] = t[i + 1] at fraction alpha (clamped)."""
+    """(i, j, alpha): tau lies between t[i] and t[j] = t[i + 1] at fraction alpha (clamped).
+
+    Recorded sim times carry rounding (a sum of 2 ms steps): a tau within 1e-9 s of a record
+    counts as that record, so a frame at t = 0.5 shows the record made "at 0.5".
+    """
     n = len(t)
-    if n == 1 or tau <= t[0]:
+    eps = 1e-9 * max(1.0, abs(tau))
+    if n == 1 or tau <= t[0] + eps:
         return 0, 0, 0.0
-    if tau >= t[-1]:
+    i = int(np.searchsorted(t, tau + eps, side="right")) - 1
+    if i >= n - 1:
         return n - 1, n - 1, 0.0
-    i = int(np.searchsorted(t, tau, side="right")) - 1
     j = i + 1
     span = t[j] - t[i]
-    alpha = 0.0 if span <= 0 else float((tau - t[i]) / span)
+    alpha = 0.0 if span <= 0 else float(np.clip((tau - t[i]) / span, 0.0, 1.0))
     return i, j, alpha
 
 
@@ -50,7 +55,7 @@ class QposInterpolator:
 
     def __init__(self, model: mujoco.MjModel, t: np.ndarray, qpos: np.ndarray):
         self.t = np.asarray(t, dtype=float)
-        self.qpos = np.asarray(qpos, dtype=float)
+        self.qpos = qpos  # rows are converted to float64 when used (records may be float32)
         quat_starts = []
         for j in range(model.njnt):
             adr = int(model.jnt_qposadr[j])
@@ -63,9 +68,10 @@ class QposInterpolator:
 
     def at(self, tau: float) -> np.ndarray:
         i, j, alpha = bracket(self.t, tau)
-        a, b = self.qpos[i], self.qpos[j]
+        a = np.asarray(self.qpos[i], dtype=float)
         if alpha == 0.0:
             return a.copy()
+        b = np.asarray(self.qpos[j], dtype=float)
         q = a + alpha * (b - a)
         if self.quat_index is not None:
             q[self.quat_index] = slerp(a[self.quat_index], b[self.quat_index], alpha)

@@ -39,6 +39,7 @@ EYE = np.eye(3).reshape(9)
 BUILT_DISTANCE = 0.02
 BUILT_COS = float(np.cos(np.radians(8.0)))
 REGION_Z, LINE_Z = 0.004, 0.008
+RING_Z, RING_STEP = 0.012, 0.005
 ROBOT_BASE = re.compile(r"^(assembler|deliverer)(\d+)/base$")
 
 
@@ -141,13 +142,14 @@ def draw_robots(sink: GeomSink, data: mujoco.MjData, marks: list[RobotMark],
         code = -1 if codes is None else int(codes[mk.column])
         colour = rgba(state_colour(mk.kind, code)) if code >= 0 else (0.6, 0.6, 0.6, 1.0)
         top = [x, y, mk.height]
+        z = RING_Z + RING_STEP * mk.column  # robots' rings overlap without z-fighting
         if mk.kind == "assembler":
-            sink.add(G.mjGEOM_CYLINDER, [0.52, 0.002, 0.0], [x, y, 0.006], EYE, colour)
-            sink.add(G.mjGEOM_CYLINDER, [0.41, 0.002, 0.0], [x, y, 0.009], EYE,
+            sink.add(G.mjGEOM_CYLINDER, [0.52, 0.001, 0.0], [x, y, z], EYE, colour)
+            sink.add(G.mjGEOM_CYLINDER, [0.41, 0.001, 0.0], [x, y, z + 0.002], EYE,
                      region_rgba(mk.index, 1.0))
             sink.add(G.mjGEOM_SPHERE, [0.09, 0.0, 0.0], top, EYE, colour)
         else:
-            sink.add(G.mjGEOM_BOX, [0.46, 0.46, 0.002], [x, y, 0.006], EYE, colour)
+            sink.add(G.mjGEOM_BOX, [0.42, 0.42, 0.001], [x, y, z], EYE, colour)
             sink.add(G.mjGEOM_BOX, [0.08, 0.08, 0.08], top, EYE, colour)
 
 

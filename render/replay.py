@@ -109,9 +109,9 @@ class PhysicsReplay:
         if states.qpos.shape[1] != model.nq:
             raise ConfigError(f"{where}: qpos has {states.qpos.shape[1]} columns but "
                               f"{run.scene_path.name} has nq = {model.nq}")
-        if states.eq is not None and states.eq["eq_active"].shape[1] != model.neq:
-            raise ConfigError(f"{where}: weld arrays have {states.eq['eq_active'].shape[1]} "
-                              f"columns but the model has neq = {model.neq}")
+        if states.welds is not None and states.welds.neq != model.neq:
+            raise ConfigError(f"{where}: weld arrays have {states.welds.neq} columns but the "
+                              f"model has neq = {model.neq}")
         model.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
         self.model, self.states = model, states
         self.data = mujoco.MjData(model)
@@ -189,12 +189,14 @@ class PhysicsReplay:
         st, m, d = self.states, self.model, self.data
         d.qpos[:] = self.interp.at(tau)
         i = earlier_index(st.t, tau)
-        if st.eq is not None:
-            d.eq_active[:] = st.eq["eq_active"][i]
-            m.eq_obj1id[:] = st.eq["eq_obj1id"][i]
-            m.eq_obj2id[:] = st.eq["eq_obj2id"][i]
-            w = min(m.eq_data.shape[1], st.eq["eq_data"].shape[2])
-            m.eq_data[:, :w] = st.eq["eq_data"][i][:, :w]
+        if st.welds is not None:
+            d.eq_active[:] = st.welds.active[i]
+            m.eq_obj1id[:] = st.welds.obj1[i]
+            m.eq_obj2id[:] = st.welds.obj2[i]
+            data = st.welds.data_at(i)
+            if data is not None:
+                w = min(m.eq_data.shape[1], data.shape[1])
+                m.eq_data[:, :w] = data[:, :w]
         d.time = tau
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
@@ -316,14 +318,25 @@ def view(replay: PhysicsReplay, timelapse: float) -> None:
         handle = mujoco.viewer.launch_passive(replay.model, replay.data)
     except Exception as exc:
         raise ConfigError(f"--viewer: cannot open the MuJoCo viewer ({exc})") from None
+    moving = replay.camera_spec.name in ("orbit", "follow")
     with handle as v:
         start = time.perf_counter()
+        first = True
         while v.is_running():
             wall = time.perf_counter() - start
             tau = min(replay.t0 + wall * timelapse, replay.t1)
             with v.lock():
                 i = replay.apply(tau)
+                if first or moving:  # fixed presets once: the mouse may take over after
+                    _copy_camera(replay.camera(wall), v.cam)
+                    first = False
                 v.user_scn.ngeom = 0
                 replay.decorate(v.user_scn, tau, i)
             v.sync()
             time.sleep(1.0 / 60.0)
+
+
+def _copy_camera(src: mujoco.MjvCamera, dst: mujoco.MjvCamera) -> None:
+    dst.type, dst.fixedcamid = src.type, src.fixedcamid
+    dst.lookat[:] = src.lookat
+    dst.distance, dst.azimuth, dst.elevation = src.distance, src.azimuth, src.elevation

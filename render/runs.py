@@ -22,14 +22,23 @@ SUMMARY, RUN_INFO, TRACE, STATES, SCENE = (
     "summary.json", "run.json", "trace.npz", "states.npz", "scene.mjb")
 PLACED = 3
 """Ledger code of a placed part (0 depot, 1 carried, 2 held, 3 placed, 4 lost)."""
-EQ_KEYS = ("eq_active", "eq_obj1id", "eq_obj2id", "eq_data")
+EQ_KEYS = ("eq_active", "eq_obj1id", "eq_obj2id")
+LOG_KEYS = ("weld_tick", "weld_id", "weld_data", "eq_data_initial")
+STATE_KEYS = ("t", "qpos", "robot_states", "centres", "part_status", "parts_placed", "eq_data",
+              "weld_kind", *EQ_KEYS, *LOG_KEYS)
+TRACE_KEYS = ("t", "positions", "states", "centres", "part_status", "slot_placed", "demand",
+              "masses", "depot", "coverage_positions", "coverage_masses", "coverage_cost")
+CONTROL_RATE_HZ = 50.0
+"""Control ticks per second of the physics world (run.json ``control_rate_hz``)."""
 
 
-def read_npz(path: Path) -> dict[str, np.ndarray]:
-    """Every array of an .npz, read now (a truncated or corrupt file fails here, not later)."""
+def read_npz(path: Path, keys: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+    """The arrays ``keys`` (all by default) of an .npz, read now: a truncated or corrupt file
+    fails here, not halfway through a video. Arrays not asked for are never loaded."""
     try:
         with np.load(path, allow_pickle=False) as z:
-            return {k: np.asarray(z[k]) for k in z.files}
+            names = [k for k in z.files if keys is None or k in keys]
+            return {k: np.asarray(z[k]) for k in names}
     except Exception as exc:  # zipfile, pickle, CRC and OS errors all mean the same here
         raise ConfigError(f"{path}: not a readable .npz file ({type(exc).__name__}: {exc})"
                           ) from None
@@ -45,6 +54,42 @@ def _read_json(path: Path) -> dict:
     return obj
 
 
+class WeldRecord:
+    """Weld state per recorded frame: switches and targets per frame; ``eq_data`` either per
+    frame or as the physics world's log (initial rows plus one row per weld made)."""
+
+    def __init__(self, active: np.ndarray, obj1: np.ndarray, obj2: np.ndarray,
+                 data: np.ndarray | None = None, initial: np.ndarray | None = None,
+                 log_frame: np.ndarray | None = None, log_id: np.ndarray | None = None,
+                 log_data: np.ndarray | None = None):
+        self.active, self.obj1, self.obj2 = active, obj1, obj2
+        self.data, self.initial = data, initial
+        self.log_frame, self.log_id, self.log_data = log_frame, log_id, log_data
+        self._cur: np.ndarray | None = None
+        self._frame = -1
+        self._applied = 0
+
+    @property
+    def neq(self) -> int:
+        return int(self.active.shape[1])
+
+    def data_at(self, i: int) -> np.ndarray | None:
+        """eq_data (neq, width) at frame i (None where the run did not record it)."""
+        if self.data is not None:
+            return self.data[i]
+        if self.initial is None:
+            return None
+        if self._cur is None or i < self._frame:  # replays mostly go forward: apply the log
+            self._cur, self._applied = self.initial.astype(float).copy(), 0
+        if self.log_frame is not None:
+            n = int(np.searchsorted(self.log_frame, i, side="right"))
+            for k in range(self._applied, n):
+                self._cur[self.log_id[k]] = self.log_data[k]
+            self._applied = max(self._applied, n)
+        self._frame = i
+        return self._cur
+
+
 @dataclass(frozen=True, eq=False)
 class PhysicsStates:
     """The recorded states of a physics run (see the module docstring of replay)."""
@@ -55,7 +100,7 @@ class PhysicsStates:
     centres: np.ndarray | None
     part_status: np.ndarray | None
     parts_placed: np.ndarray
-    eq: dict[str, np.ndarray] | None
+    welds: WeldRecord | None
 
     def __len__(self) -> int:
         return len(self.t)
@@ -80,7 +125,49 @@ def _rows(arrays: dict, key: str, n: int, where: Path, ndim: int) -> np.ndarray 
     return a
 
 
-def check_states(arrays: dict[str, np.ndarray], where: Path) -> PhysicsStates:
+def _welds(arrays: dict, t: np.ndarray, where: Path, control_dt: float) -> WeldRecord | None:
+    present = [k for k in EQ_KEYS if k in arrays]
+    if not present:
+        return None
+    if len(present) != len(EQ_KEYS):
+        raise ConfigError(f"{where}: weld arrays must come together ({', '.join(EQ_KEYS)}); "
+                          f"has only {', '.join(present)}")
+    n = len(t)
+    active, obj1, obj2 = (_rows(arrays, k, n, where, 2) for k in EQ_KEYS)
+    neq = active.shape[1]
+    if obj1.shape[1] != neq or obj2.shape[1] != neq:
+        raise ConfigError(f"{where}: weld arrays disagree on the number of welds")
+    data = _rows(arrays, "eq_data", n, where, 3)
+    if data is not None and data.shape[1] != neq:
+        raise ConfigError(f"{where}: 'eq_data' has {data.shape[1]} welds, eq_active {neq}")
+    rec = WeldRecord(active.astype(bool), obj1.astype(int), obj2.astype(int), data)
+    if data is None and "eq_data_initial" in arrays:
+        initial = arrays["eq_data_initial"]
+        if initial.ndim != 2 or initial.shape[0] != neq:
+            raise ConfigError(f"{where}: 'eq_data_initial' has shape {initial.shape}; expected "
+                              f"({neq}, width)")
+        rec.initial = initial
+        if all(k in arrays for k in LOG_KEYS):
+            ticks, ids, rows = (np.asarray(arrays[k]) for k in LOG_KEYS[:3])
+            rows = rows.reshape(len(ids), -1) if len(ids) else np.zeros((0, initial.shape[1]))
+            if (len(ticks) != len(ids) or len(rows) != len(ids)
+                    or rows.shape[1] != initial.shape[1]):
+                raise ConfigError(f"{where}: the weld log (weld_tick, weld_id, weld_data) is "
+                                  "inconsistent")
+            # entries that are not welds of this model (e.g. 'solidify' notes) change no eq_data
+            keep = (ids >= 0) & (ids < neq)
+            if "weld_kind" in arrays and len(arrays["weld_kind"]) == len(ids):
+                keep &= np.asarray(arrays["weld_kind"]).astype(str) != "solidify"
+            ticks, ids, rows = ticks[keep], ids[keep], rows[keep]
+            times = t[0] + ticks.astype(float) * control_dt
+            order = np.argsort(times, kind="stable")
+            rec.log_frame = np.searchsorted(t, times[order] - 1e-9, side="left")
+            rec.log_id, rec.log_data = ids[order].astype(int), rows[order]
+    return rec
+
+
+def check_states(arrays: dict[str, np.ndarray], where: Path,
+                 control_dt: float = 1.0 / CONTROL_RATE_HZ) -> PhysicsStates:
     """Shapes checked against each other; a missing optional key turns its overlay off."""
     for key in ("t", "qpos"):
         if key not in arrays:
@@ -90,16 +177,6 @@ def check_states(arrays: dict[str, np.ndarray], where: Path) -> PhysicsStates:
     qpos = _rows(arrays, "qpos", n, where, 2)
     if not np.all(np.isfinite(qpos)):
         raise ConfigError(f"{where}: 'qpos' holds NaN or infinite values")
-    present = [k for k in EQ_KEYS if k in arrays]
-    if present and len(present) != len(EQ_KEYS):
-        raise ConfigError(f"{where}: weld arrays must come together ({', '.join(EQ_KEYS)}); "
-                          f"has only {', '.join(present)}")
-    eq = None
-    if present:
-        eq = {k: _rows(arrays, k, n, where, 3 if k == "eq_data" else 2) for k in EQ_KEYS}
-        widths = {eq[k].shape[1] for k in EQ_KEYS}
-        if len(widths) != 1:
-            raise ConfigError(f"{where}: weld arrays disagree on the number of welds")
     part_status = _rows(arrays, "part_status", n, where, 2)
     placed = _rows(arrays, "parts_placed", n, where, 1)
     if placed is None:
@@ -107,7 +184,8 @@ def check_states(arrays: dict[str, np.ndarray], where: Path) -> PhysicsStates:
                   else (part_status == PLACED).sum(axis=1))
     return PhysicsStates(t=t, qpos=qpos, robot_states=_rows(arrays, "robot_states", n, where, 2),
                          centres=_rows(arrays, "centres", n, where, 3),
-                         part_status=part_status, parts_placed=np.asarray(placed), eq=eq)
+                         part_status=part_status, parts_placed=np.asarray(placed),
+                         welds=_welds(arrays, t, where, control_dt))
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,7 +223,7 @@ class Run:
         path = self.path / TRACE
         if not path.exists():
             return None
-        arrays = read_npz(path)
+        arrays = read_npz(path, TRACE_KEYS)
         for key in ("t", "positions", "states"):
             if key not in arrays:
                 raise ConfigError(f"{path}: missing array '{key}'")
@@ -160,7 +238,8 @@ class Run:
         path = self.path / STATES
         if not path.exists():
             raise ConfigError(f"{self.path}: physics run folder without {STATES}")
-        return check_states(read_npz(path), path)
+        rate = float(self.info.get("control_rate_hz") or CONTROL_RATE_HZ)
+        return check_states(read_npz(path, STATE_KEYS), path, 1.0 / rate)
 
     @property
     def scene_path(self) -> Path:

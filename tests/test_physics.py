@@ -18,7 +18,7 @@ from trussim.envs.ledger import CARRIED, DEPOT, HELD, PLACED
 from trussim.envs.physics import GRASP_GATE, PLACE_ANGLE_GATE, PLACE_GATE, TOP_PART_SPEED
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from physics_case import GOLDEN, run_case  # noqa: E402
+from physics_case import GOLDEN, run_case
 
 
 @pytest.fixture(scope="module")
@@ -134,8 +134,9 @@ def test_weld_log_replays_the_weld_state(build):
 
 
 def test_max_time_ends_the_run_with_a_complete_folder(tmp_path):
-    import trussim
     from physics_case import STRUCTURE
+
+    import trussim
 
     out = tmp_path / "short"
     s = trussim.build(STRUCTURE, world="physics", assemblers=2, deliverers=2, max_time=15.0,

@@ -18,30 +18,30 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import imageio.v2 as imageio  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import imageio.v2 as imageio
+import mujoco
+import numpy as np
+import pytest
 
-import trussim  # noqa: E402
-from trussim.controllers.messages import (  # noqa: E402
+import trussim
+from trussim.controllers.messages import (
     ASSEMBLER_CODES,
     DELIVERER_CODES,
     AssemblerState,
     DelivererState,
 )
-from trussim.envs.welds import WeldPool  # noqa: E402
-from trussim.errors import ConfigError  # noqa: E402
-from trussim.models.parts import mat_to_quat  # noqa: E402
-from trussim.models.scene import build_scene  # noqa: E402
-from trussim.models.truss import parse_structure  # noqa: E402
-from trussim.render.commands import add_commands  # noqa: E402
-from trussim.render.interp import QposInterpolator, bracket, slerp  # noqa: E402
-from trussim.render.movie import render_run  # noqa: E402
-from trussim.render.replay import PhysicsReplay, parse_camera  # noqa: E402
-from trussim.render.runs import frame_times, open_run  # noqa: E402
-from trussim.render.topdown import snapshot  # noqa: E402
-from trussim.render.video import even_size, parse_size  # noqa: E402
+from trussim.envs.welds import WeldPool
+from trussim.errors import ConfigError
+from trussim.models.parts import mat_to_quat
+from trussim.models.scene import build_scene
+from trussim.models.truss import parse_structure
+from trussim.render.commands import add_commands
+from trussim.render.interp import QposInterpolator, bracket, slerp
+from trussim.render.movie import render_run
+from trussim.render.replay import PhysicsReplay, parse_camera
+from trussim.render.runs import frame_times, open_run
+from trussim.render.topdown import snapshot
+from trussim.render.video import even_size, parse_size
 
 SMALL = (160, 120)
 SECONDS, HZ = 1.5, 10.0
@@ -102,7 +102,7 @@ def make_physics_run(folder: Path, seconds: float = SECONDS, hz: float = HZ) -> 
                 "t": d.time, "qpos": d.qpos.copy(), "eq_active": d.eq_active.astype(bool),
                 "eq_obj1id": m.eq_obj1id.copy(), "eq_obj2id": m.eq_obj2id.copy(),
                 "eq_data": m.eq_data.copy(), "robot_states": np.array(codes),
-                "centres": centres0 + [[0.0, 0.1 * d.time], [0.0, -0.1 * d.time]],
+                "centres": centres0 + np.array([[0.0, 0.1], [0.0, -0.1]]) * d.time,
                 "part_status": status.copy(), "parts_placed": int((status == 3).sum())})
         mujoco.mj_step(m, d)
     np.savez(folder / "states.npz", **{k: np.array([r[k] for r in rows]) for k in rows[0]})
@@ -274,6 +274,58 @@ def test_interpolation_lerps_and_slerps():
     assert bracket(np.array([0.0, 1.0]), 5.0) == (1, 1, 0.0)
 
 
+def test_weld_log_format_matches_per_frame_weld_data(physics_run, tmp_path):
+    """The physics world logs eq_data once per weld made; replay rebuilds it per frame."""
+    with np.load(physics_run / "states.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    per_frame = arrays.pop("eq_data")
+    changed = [(k, e) for k in range(1, len(per_frame)) for e in range(per_frame.shape[1])
+               if not np.array_equal(per_frame[k, e], per_frame[k - 1, e])]
+    # the fixture welds before recording: fake two later welds to exercise the log
+    arrays["eq_data_initial"] = per_frame[0] * 0.0
+    ticks = [0, 0, 25]  # control ticks at 50 Hz: t = 0, 0 and 0.5 s
+    ids = [2, 3, 4]
+    rows = [per_frame[0, 2], per_frame[0, 3], np.full(per_frame.shape[2], 7.0)]
+    arrays.update(weld_tick=np.array(ticks), weld_id=np.array(ids),
+                  weld_data=np.array(rows), weld_kind=np.array(["structure"] * 3),
+                  weld_obj1=np.zeros(3, int), weld_obj2=np.zeros(3, int))
+    assert changed == []
+    folder = tmp_path / "run"
+    folder.mkdir()
+    for name in ("scene.mjb", "summary.json", "run.json"):
+        (folder / name).write_bytes((physics_run / name).read_bytes())
+    np.savez(folder / "states.npz", **arrays)
+    rp = PhysicsReplay(open_run(folder), SMALL, layers=frozenset(), caption=False)
+    try:
+        rp.apply(0.4)
+        assert np.array_equal(rp.model.eq_data[2], per_frame[0, 2])
+        assert not np.any(rp.model.eq_data[4] == 7.0)
+        rp.apply(0.5)
+        assert np.all(rp.model.eq_data[4] == 7.0)
+        rp.apply(0.0)  # going back replays the log from the start
+        assert not np.any(rp.model.eq_data[4] == 7.0)
+        assert np.array_equal(rp.data.eq_active, arrays["eq_active"][0])
+    finally:
+        rp.close()
+
+
+def test_real_physics_run_folder(tmp_path):
+    """A run folder written by the physics world itself (a short, unfinished build)."""
+    from trussim.api import WORLDS
+
+    if "physics" not in WORLDS:
+        pytest.skip("no physics world yet")
+    run = tmp_path / "run"
+    trussim.build(parse_structure(square()), world="physics", assemblers=2, deliverers=2,
+                  max_time=30.0, out=run)
+    out = tmp_path / "real.mp4"
+    result = render_run(run, out, size=SMALL, fps=5, timelapse=6.0)
+    frames = read_video(out)
+    assert len(frames) == result.frames >= 5
+    assert all(f[20:90].std() > 10 for f in frames)
+    assert np.abs(frames[-1][20:90].astype(int) - frames[0][20:90].astype(int)).mean() > 1.0
+
+
 # -- refusals -----------------------------------------------------------------------------
 
 
@@ -328,7 +380,7 @@ def test_missing_folder_and_corrupt_states(physics_run, tmp_path):
     good = (physics_run / "states.npz").read_bytes()
     for label, data in (("garbage", b"not a zip file at all"), ("truncated", good[:300])):
         (broken / "states.npz").write_bytes(data)
-        with pytest.raises(ConfigError, match="states.npz") as err:
+        with pytest.raises(ConfigError, match=r"states\.npz") as err:
             cli("render", str(broken), "--out", str(tmp_path / "v.mp4"))
         assert "\n" not in str(err.value), label
     with np.load(physics_run / "states.npz") as z:

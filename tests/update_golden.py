@@ -12,7 +12,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from physics_case import GOLDEN, run_case  # noqa: E402
+from physics_case import GOLDEN, run_case
 
 
 def main() -> None:

@@ -127,13 +127,28 @@ def make_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="speed figures with ratios (nothing asserted)",
                            formatter_class=fmt)
     bench.add_argument("--quick", action="store_true", help="fewer robot counts")
+    bench.add_argument("--physics", metavar="STRUCTURE", default=None,
+                       help="also time a physics build of this structure (built-in or file)")
+    bench.add_argument("--physics-robots", type=_positive_int, default=2,
+                       help="assemblers and deliverers (each) of the physics bench build")
+    bench.add_argument("--physics-time", type=_positive_float, default=300.0,
+                       help="simulated seconds of the physics bench build at most")
     return parser
 
 
 def _bench(args, out) -> int:
     from trussim.bench import run
 
-    run(quick=args.quick, out=lambda line: (out.write(line + "\n"), out.flush()))
+    def say(line: str) -> None:
+        out.write(line + "\n")
+        out.flush()
+
+    run(quick=args.quick, out=say)
+    if args.physics:
+        from trussim.physics_bench import run as physics_run
+
+        physics_run(args.physics, args.physics_robots, args.physics_robots,
+                    args.physics_time, out=say)
     return EXIT_OK
 
 

@@ -1,0 +1,132 @@
+"""Time plots of run folders (render/plots.py): which PNGs, from which data, and refusals."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import imageio.v2 as imageio
+import numpy as np
+import pytest
+
+import trussim
+from trussim.errors import ConfigError
+from trussim.models.truss import parse_structure
+from trussim.render.commands import add_commands
+from trussim.render.plots import PLOTS, plot_run
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def square() -> dict:
+    return {
+        "name": "square",
+        "link_types": {"side": {"length": 1.0, "tolerance": 0.005},
+                       "diagonal": {"length": math.sqrt(2.0), "tolerance": 0.005}},
+        "nodes": [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]],
+        "grounded": [0, 1],
+        "edges": [[0, 1, "side"], [1, 2, "side"], [2, 3, "side"], [0, 3, "side"],
+                  [0, 2, "diagonal"]],
+    }
+
+
+@pytest.fixture(scope="module")
+def kinematic_run(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("kinematic") / "run"
+    trussim.build(parse_structure(square()), assemblers=3, deliverers=2, assembly_time=2.0,
+                  out=out)
+    return out
+
+
+def physics_like(folder: Path, with_trace: dict | None = None, n: int = 30) -> Path:
+    """A physics-format folder for plots: states.npz (plots never open scene.mjb)."""
+    folder.mkdir(parents=True)
+    (folder / "scene.mjb").write_bytes(b"")
+    t = np.arange(n) * 0.1
+    placed = np.minimum(np.arange(n) // 5, 9)
+    np.savez(folder / "states.npz", t=t, qpos=np.zeros((n, 3)), parts_placed=placed)
+    (folder / "summary.json").write_text(json.dumps({"structure": "square",
+                                                     "parts_required": 9}))
+    if with_trace is not None:
+        np.savez(folder / "trace.npz", **with_trace)
+    return folder
+
+
+def looks_drawn(path: Path) -> None:
+    assert path.read_bytes()[:8] == PNG_SIGNATURE
+    img = imageio.imread(path)
+    assert img.ndim == 3 and img.shape[0] > 200 and img.shape[1] > 300
+    assert img[..., :3].std() > 10  # not a blank canvas
+
+
+def test_kinematic_run_gives_every_plot(kinematic_run, tmp_path):
+    out = tmp_path / "plots"
+    result = plot_run(kinematic_run, out)
+    assert sorted(p.name for p in result.written) == sorted(PLOTS)
+    assert result.skipped == {}
+    assert sorted(p.name for p in out.iterdir()) == sorted(PLOTS)  # and no temporary files
+    for p in result.written:
+        looks_drawn(p)
+
+
+def test_plots_follow_the_data(kinematic_run, tmp_path):
+    """Different runs draw different pictures: the plots are made from the folder's data."""
+    other = tmp_path / "other"
+    trussim.build(parse_structure(square()), assemblers=2, deliverers=2, assembly_time=2.0,
+                  seed=4, out=other)
+    a, b = plot_run(kinematic_run, tmp_path / "a"), plot_run(other, tmp_path / "b")
+    for pa, pb in zip(a.written, b.written, strict=True):
+        assert pa.name == pb.name
+        assert pa.read_bytes() != pb.read_bytes(), pa.name
+
+
+def test_physics_folder_without_trace_plots_parts_placed(tmp_path):
+    result = plot_run(physics_like(tmp_path / "run"), tmp_path / "out")
+    assert [p.name for p in result.written] == ["parts_placed.png"]
+    assert set(result.skipped) == {"masses.png", "demand.png", "cost.png"}
+    assert all("trace.npz" in why for why in result.skipped.values())
+    looks_drawn(result.written[0])
+
+
+def test_physics_folder_with_trace_plots_everything(tmp_path):
+    rng = np.random.default_rng(0)
+    trace = {"t": np.arange(20) * 0.5, "positions": np.zeros((20, 4, 2)),
+             "states": np.zeros((20, 4), dtype=int),
+             "demand": rng.integers(0, 5, (20, 2)),
+             "coverage_masses": np.abs(rng.normal(1, 0.2, (15, 2))),
+             "coverage_cost": np.linspace(1, 0.01, 15)}
+    result = plot_run(physics_like(tmp_path / "run", trace), tmp_path / "out")
+    assert sorted(p.name for p in result.written) == sorted(PLOTS)
+
+
+def test_refusals_write_nothing(kinematic_run, tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        plot_run(tmp_path / "missing", tmp_path / "out")
+    target = tmp_path / "file.txt"
+    target.write_text("x")
+    with pytest.raises(ConfigError, match="not a folder"):
+        plot_run(kinematic_run, target)
+    broken = physics_like(tmp_path / "broken")
+    (broken / "states.npz").write_bytes(b"garbage")
+    with pytest.raises(ConfigError, match=r"states\.npz"):
+        plot_run(broken, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_plot_command(kinematic_run, tmp_path):
+    parser = argparse.ArgumentParser(prog="trussim")
+    handlers = add_commands(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["plot", str(kinematic_run), "--out", str(tmp_path / "p")])
+    lines: list[str] = []
+
+    class Out:
+        def write(self, s: str) -> None:
+            lines.append(s)
+
+    assert handlers["plot"](args, Out()) == 0
+    text = "".join(lines)
+    assert text.count("wrote ") == len(PLOTS)
+    with pytest.raises(SystemExit):  # --out is required: argparse refuses
+        parser.parse_args(["plot", str(kinematic_run)])
