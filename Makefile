@@ -19,7 +19,10 @@ demo: $(STAMP)
 	$(BIN)/trussim build a-bridge-3d --world kinematic --assemblers 4 --deliverers 4 \
 		--seed 0 --out runs/demo
 	$(BIN)/trussim partition a-bridge-3d --robots 4 --seed 0 --plot runs/demo-partition.png
-	@echo "outputs: runs/demo/ (summary.json, events.jsonl, trace.npz, ...) and runs/demo-partition.png"
+	$(BIN)/trussim build tests/data/portal.toml --world physics --assemblers 2 --deliverers 2 \
+		--seed 0 --out runs/demo-physics
+	@echo "outputs: runs/demo/ (kinematic a-bridge-3d), runs/demo-partition.png,"
+	@echo "         runs/demo-physics/ (MuJoCo build: final_pose.json, states.npz, scene.mjb, ...)"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

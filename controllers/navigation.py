@@ -71,6 +71,11 @@ def plan_path(start: np.ndarray, goal: np.ndarray, obstacles: list[Box]) -> list
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     for box in obstacles:
         goal = box.push_out(goal)
+    exit_point = start
+    for box in obstacles:  # starting inside a keep-out margin: first step out of it
+        exit_point = box.inflated(0.01).push_out(exit_point)
+    if not np.array_equal(exit_point, start):
+        return [exit_point, *plan_path(exit_point, goal, obstacles)]
     nodes = [start, goal]
     for box in obstacles:
         for c in box.inflated(0.02).corners():

@@ -73,9 +73,11 @@ SETTLE_TOL = 0.03  # rad or m between an arm's joints and their targets at rest
 ROBOT_CLEARANCE = 0.75  # m between the base centres of a working assembler and any other
 PARKED = 0.15  # m: a robot this close to its parking pose reports that pose as its position
 DELIVERER_LANE = 2.3  # m from the structure's footprint
+DEPOT_DEPTH = 0.5  # m from a depot wall's mid-plane to the outer edge of its resting parts
 DOCK_SEPARATION = 0.9  # m between the docks of two deliverers at the depot at once
 DOCK_TIMEOUT = 15.0  # s for the last 0.7 m into a dock before backing out and retrying
 HANDOVER_OFFSET = 0.85  # m between an assembler and the deliverer that meets it
+MEET_ANGLES = tuple(math.radians(a) for a in (0.0, 50.0, -50.0, 95.0, -95.0))
 STRUCTURE_CLEARANCE = 0.15  # m kept between a base and the structure's footprint
 
 
@@ -179,9 +181,9 @@ class PhysicsWorld:
         margin = BASE_RADIUS + STRUCTURE_CLEARANCE - 0.02  # approach poses sit on the margin
         self.obstacles = [Box(self.footprint.xmin, self.footprint.xmax, self.footprint.ymin,
                               self.footprint.ymax).inflated(margin)]
-        for spine in self.scene.depot.spines:
-            self.obstacles.append(Box(spine.x_min, spine.x_max, spine.y - 0.06,
-                                      spine.y + 0.06).inflated(BASE_RADIUS + 0.05))
+        for spine in self.scene.depot.spines:  # a wall and the parts resting on both faces
+            self.obstacles.append(Box(spine.x_min, spine.x_max, spine.y - DEPOT_DEPTH,
+                                      spine.y + DEPOT_DEPTH).inflated(BASE_RADIUS + 0.05))
         #: deliverers wait for their targets on the edge of this box, outside the assemblers'
         #: working band around the structure
         self.lane = Box(self.footprint.xmin, self.footprint.xmax, self.footprint.ymin,
@@ -344,12 +346,25 @@ class PhysicsWorld:
             return best
 
         def meet_pose(j: int, i: int) -> np.ndarray:
-            a = self.base_pose(A[i])
-            centre_y = 0.5 * (self.footprint.ymin + self.footprint.ymax)
-            side = -1.0 if a[1] < centre_y else 1.0
-            p = np.array([a[0], a[1] + side * HANDOVER_OFFSET])
-            yaw = 0.0  # cradle (link axis) along x, parallel to the structure
-            return np.array([p[0], p[1], yaw])
+            """Where deliverer j waits for assembler i: on the side away from the structure,
+            at the first of a fan of places that no other deliverer is heading for."""
+            a = self.base_pose(A[i])[:2]
+            fp = self.footprint
+            nearest = np.clip(a, [fp.xmin, fp.ymin], [fp.xmax, fp.ymax])
+            out = a - nearest
+            out = out / np.linalg.norm(out) if np.linalg.norm(out) > 1e-6 else np.array([0, -1.0])
+            taken = [nav[na + o].pose[:2] for o in range(nd)
+                     if o != j and nav[na + o].pose is not None]
+            for angle in MEET_ANGLES:
+                c, s_ = math.cos(angle), math.sin(angle)
+                direction = np.array([c * out[0] - s_ * out[1], s_ * out[0] + c * out[1]])
+                p = a + HANDOVER_OFFSET * direction
+                inside = any(box.contains(p) for box in self.obstacles)
+                if not inside and all(np.linalg.norm(p - q) > ROBOT_CLEARANCE for q in taken):
+                    break
+            else:  # all taken: queue further out
+                p = a + (HANDOVER_OFFSET + ROBOT_CLEARANCE) * out
+            return np.array([p[0], p[1], 0.0])  # cradle (link axis) along x
 
         def outside(p: np.ndarray) -> np.ndarray:
             q = np.asarray(p, dtype=float)[:2]
@@ -488,7 +503,10 @@ class PhysicsWorld:
                             p.stage = "line-up"
                     if p.stage == "line-up":
                         set_nav(k, ("line-up", p.part, p.kind, p.tries), staging, precise=True)
-                        if nav[k].done(bases[k]):
+                        if np.linalg.norm(bases[k][:2] - staging[:2]) > 0.15:
+                            p.tries += 1  # pushed off: go round to the staging pose again
+                            p.stage = "staging"
+                        elif nav[k].done(bases[k]):
                             p.stage = "dock"
                             p.started = now()
                     elif p.stage == "dock":

@@ -2,7 +2,9 @@
 
 Both render the same scene (a-bridge-3d, 4 + 4 robots, every part in the depot or the
 structure) at the same size with the same camera and quality (MSAA, shadows and reflections
-off). The pipeline adds state interpolation, the overlays, the caption and H.264 encoding.
+off, the ``fast`` tessellation; the bare renderer is also timed with MuJoCo's default
+tessellation). The pipeline adds state interpolation, the overlays, the caption and H.264
+encoding, and its time includes loading the run and opening the GL context.
 Printed with the ratio; nothing is asserted. The run folder is synthetic (poses written
 directly, no physics stepped), so the figure does not depend on the physics world.
 """
@@ -76,10 +78,12 @@ def synthetic_run(folder: Path, structure: str = "a-bridge-3d", assemblers: int 
     return folder
 
 
-def bare_fps(run_dir: Path, size: tuple[int, int], frames: int) -> float:
-    """update_scene + render of the recorded poses, nothing else (same flags and camera)."""
+def bare_fps(run_dir: Path, size: tuple[int, int], frames: int, coarse: bool = True) -> float:
+    """update_scene + render of the recorded poses, nothing else: MSAA, shadows and
+    reflections off, the overview camera; ``coarse``: the pipeline's tessellation too."""
     import mujoco
 
+    from trussim.render.replay import apply_fast_quality
     from trussim.render.runs import open_run
 
     run = open_run(run_dir)
@@ -87,6 +91,8 @@ def bare_fps(run_dir: Path, size: tuple[int, int], frames: int) -> float:
     states = run.states()
     data = mujoco.MjData(model)
     model.vis.quality.offsamples = 0
+    if coarse:
+        apply_fast_quality(model)
     w, h = size
     r = mujoco.Renderer(model, h, w)
     r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
@@ -105,8 +111,12 @@ def bare_fps(run_dir: Path, size: tuple[int, int], frames: int) -> float:
 
 
 def run(out: Callable[[str], object] = print, size: tuple[int, int] = (640, 480),
-        seconds: float = 4.0) -> dict[str, float]:
+        seconds: float = 4.0, quick: bool = False) -> dict[str, float]:
+    """Print the figures (about 40 s; ``quick``: fewer frames, about 20 s)."""
     from trussim.render.movie import render_run
+
+    if quick:
+        seconds = min(seconds, 1.5)
 
     fps = 30.0
     with tempfile.TemporaryDirectory(prefix="trussim-render-bench-") as tmp:
@@ -114,15 +124,36 @@ def run(out: Callable[[str], object] = print, size: tuple[int, int] = (640, 480)
         frames = round(seconds * fps) + 1
         bare_fps(folder, size, 5)  # warm up: shader compilation, caches
         bare = bare_fps(folder, size, frames)
+        fine = bare_fps(folder, size, frames, coarse=False)
         result = render_run(folder, Path(tmp) / "bench.mp4", size=size, fps=fps,
                             timelapse=1.0, notice=None)
         pipe = result.frames / result.wall_s
+        top = topdown_fps(Path(tmp), size)
     w, h = size
     out(f"render a-bridge-3d 4+4 robots at {w}x{h} (MSAA, shadows, reflections off)")
-    out(f"  bare mujoco.Renderer      {bare:7.1f} frames/s")
+    out(f"  bare mujoco.Renderer, default tessellation    {fine:7.1f} frames/s")
+    out(f"  bare mujoco.Renderer, fast tessellation       {bare:7.1f} frames/s  "
+        f"x{bare / fine:.2f}")
     out(f"  replay pipeline (overlays, caption, libx264)  {pipe:7.1f} frames/s  "
         f"x{pipe / bare:.2f} the bare renderer ({result.frames} frames)")
-    return {"bare_fps": bare, "pipeline_fps": pipe, "ratio": pipe / bare}
+    out(f"  kinematic top-down (matplotlib Agg, libx264)  {top:7.1f} frames/s  "
+        f"(a-bridge, 4+4 robots)")
+    return {"bare_fps": bare, "bare_default_fps": fine, "pipeline_fps": pipe,
+            "ratio": pipe / bare, "topdown_fps": top}
+
+
+def topdown_fps(tmp: Path, size: tuple[int, int], frames: int = 60) -> float:
+    """The kinematic top-down video of a small a-bridge build (build time not counted)."""
+    from trussim.api import build
+    from trussim.render.movie import render_run
+
+    folder = tmp / "kinematic"
+    build("a-bridge", assemblers=4, deliverers=4, out=folder)
+    summary = json.loads((folder / "summary.json").read_text())
+    end = summary["coverage_time"] + summary["construction_time"]
+    result = render_run(folder, tmp / "topdown.mp4", size=size, fps=30.0,
+                        timelapse=end / (frames - 1) * 30.0, notice=None)
+    return result.frames / result.wall_s
 
 
 if __name__ == "__main__":

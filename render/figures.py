@@ -16,6 +16,7 @@ from matplotlib.figure import Figure
 
 from trussim.controllers.voronoi import region_polygon
 from trussim.models.density import Density
+from trussim.render.files import publish
 
 #: One colour per assembling robot (cycled), shared by every picture and video.
 ROBOT_COLOURS = (
@@ -56,7 +57,7 @@ def save_figure(fig: Figure, path: str | os.PathLike) -> Path:
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=fig.dpi)
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

@@ -6,8 +6,9 @@ nearest earlier record, then ``mj_kinematics`` + ``mj_comPos`` + ``mj_camlight``
 picture needs; no dynamics), the scene, the overlays of :mod:`trussim.render.overlays`, and
 the caption. Identical inputs give identical frames.
 
-Default quality ``fast``: MSAA, shadows and reflections off (the CPU rasteriser, llvmpipe,
-spends most of its time on them); ``high`` turns them on.
+Default quality ``fast``: MSAA, shadows and reflections off and primitives tessellated
+16 x 8 instead of 28 x 16 (the CPU rasteriser, llvmpipe, spends its time on triangles and
+samples); ``high`` keeps the model's settings and turns shadows and reflections on.
 """
 
 from __future__ import annotations
@@ -44,6 +45,20 @@ CAMERA_PRESETS = ("overview", "orbit", "top", "follow:<robot>")
 ORBIT_PERIOD = 24.0
 """Video seconds per turn of the orbit camera."""
 FOLLOW_DISTANCE = 4.0
+
+
+FAST_SLICES, FAST_STACKS = 16, 8
+"""Tessellation of spheres, capsules and cylinders in ``fast`` quality (MuJoCo's default
+28 x 16): at 640x480 it looks the same and renders about 2.3x faster on llvmpipe."""
+
+
+def apply_fast_quality(model: mujoco.MjModel) -> None:
+    """MSAA off and coarser primitives; call before the Renderer (the GL context) is made.
+    Shadows and reflections are scene flags, switched off on the Renderer's scene."""
+    q = model.vis.quality
+    q.offsamples = 0
+    q.numslices = min(int(q.numslices), FAST_SLICES)
+    q.numstacks = min(int(q.numstacks), FAST_STACKS)
 
 
 def gl_error(exc: BaseException) -> ConfigError:
@@ -136,6 +151,7 @@ class PhysicsReplay:
         self._check_camera()
         self.captioner = Captioner(*size, self._legend()) if caption else None
         self._renderer: mujoco.Renderer | None = None
+        self._top: tuple[np.ndarray, float] | None = None
         self._cells_key: bytes | None = None
         self._cells: list[np.ndarray] = []
 
@@ -238,7 +254,7 @@ class PhysicsReplay:
             vis.global_.offwidth = max(int(vis.global_.offwidth), w)
             vis.global_.offheight = max(int(vis.global_.offheight), h)
             if self.quality == "fast":
-                vis.quality.offsamples = 0
+                apply_fast_quality(self.model)
             try:
                 r = mujoco.Renderer(self.model, h, w)
             except Exception as exc:  # no EGL/OSMesa/display: one clear message
@@ -257,15 +273,20 @@ class PhysicsReplay:
         m = self.model
         cam = mujoco.MjvCamera()
         spec = self.camera_spec
-        if spec.name in ("overview", "top"):
-            cid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, spec.name)
+        if spec.name == "overview":
+            cid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "overview")
             if cid >= 0:
                 cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
                 cam.fixedcamid = cid
                 return cam
         mujoco.mjv_defaultFreeCamera(m, cam)
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        if spec.name == "top":
+        if spec.name == "top":  # a map: orthographic, straight down, +y up the picture
+            centre, height = self._top_view()
+            m.vis.global_.fovy = height  # an orthographic free camera's view height (m)
+            cam.orthographic = 1
+            cam.lookat[:] = [centre[0], centre[1], 0.0]
+            cam.distance = 2.0 * m.stat.extent + 5.0
             cam.elevation = -90.0
             cam.azimuth = 90.0
         elif spec.name == "orbit":
@@ -279,6 +300,24 @@ class PhysicsReplay:
             cam.elevation = -30.0
             cam.azimuth = 120.0
         return cam
+
+    def _top_view(self) -> tuple[np.ndarray, float]:
+        """Centre and view height (m) of the map camera: the site (the model's statistics
+        box: structure and depot) and the regions' box, clear of the caption bands."""
+        if self._top is None:
+            m = self.model
+            half = m.stat.extent / np.sqrt(2.0)
+            lo, hi = m.stat.center[:2] - half, m.stat.center[:2] + half
+            if self.bounds is not None:
+                lo, hi = np.minimum(lo, self.bounds[0]), np.maximum(hi, self.bounds[1])
+            w, h = self.size
+            top, bottom = ((self.captioner.top_height, self.captioner.bottom_height)
+                           if self.captioner is not None else (0, 0))
+            free = max(0.3, 1.0 - (top + bottom) / h)
+            height = 1.04 * max((hi[1] - lo[1]) / free, (hi[0] - lo[0]) * h / w)
+            centre = (lo + hi) / 2 + [0.0, (top - bottom) / 2 * height / h]
+            self._top = (centre, float(height))
+        return self._top
 
     def caption_text(self, tau: float, i: int) -> str:
         placed = int(self.states.parts_placed[i])

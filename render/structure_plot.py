@@ -16,6 +16,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from trussim.models.truss import Truss, builtin_names, load_structure
+from trussim.render.files import publish
 
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink")
 
@@ -90,7 +91,7 @@ def draw_structure(truss: Truss, path: str | Path, *, title: str | None = None) 
     os.close(fd)
     try:
         fig.savefig(tmp, format="png", bbox_inches="tight")
-        os.replace(tmp, path)
+        publish(tmp, path)  # mkstemp makes the file 0600: give it normal permissions
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

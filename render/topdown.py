@@ -80,7 +80,7 @@ class TopDown:
         self.fig = Figure(figsize=(w / dpi, h / dpi), dpi=dpi)
         self.canvas = FigureCanvasAgg(self.fig)
         fs = max(5.0, 7.0 * h / 480)
-        self.fig.subplots_adjust(left=0.08, right=0.98, top=0.91, bottom=0.24)
+        self.fig.subplots_adjust(left=0.11, right=0.98, top=0.91, bottom=0.24)
         ax = self.ax = self.fig.add_subplot(1, 1, 1)
         draw_density(ax, self.density, resolution=120)
         site = self.density.site

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from trussim.errors import ConfigError
+from trussim.render.files import publish
 
 MIN_SIDE, MAX_SIDE = 16, 8192
 MAX_FPS = 240.0
@@ -105,8 +106,12 @@ class Mp4Writer:
         self.frames += 1
 
     def close(self) -> Path:
-        self._gen.close()
-        os.replace(self.tmp, self.path)
+        try:
+            self._gen.close()
+            publish(self.tmp, self.path)
+        except BaseException:
+            self.tmp.unlink(missing_ok=True)
+            raise
         return self.path
 
     def abort(self) -> None:
@@ -134,7 +139,7 @@ def save_png(frame: np.ndarray, path: str | os.PathLike) -> Path:
     os.close(fd)
     try:
         Image.fromarray(frame).save(tmp, format="PNG")
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

@@ -213,13 +213,16 @@ def test_build_help_shows_every_default(monkeypatch):
     for flag, value in (("--assemblers", config.assemblers), ("--deliverers", config.deliverers),
                         ("--assembly-time", config.assembly_time), ("--speed", config.speed),
                         ("--comm-range", config.comm_range), ("--policy", config.policy),
-                        ("--order", config.order), ("--dim", config.dim),
-                        ("--max-time", config.max_time)):
+                        ("--order", config.order), ("--dim", config.dim)):
         after_flag = text[text.index(f" {flag} "):]
         shown = after_flag[after_flag.index("(default: ") + 10:].split(")")[0]
         assert shown == str(value), f"{flag} shows default {shown!r}, config has {value!r}"
     for flag in ("--world", "--seed", "--out", "--json", "--quiet"):
         assert flag in text
+    # --max-time depends on the world: both defaults are spelled out
+    after = text[text.index(" --max-time "):]
+    assert f"{config.max_time:.0f} (kinematic)" in after.split("--out")[0]
+    assert "3600 (physics)" in after.split("--out")[0]
     assert text.count("(default: ") >= 14
 
 

@@ -157,6 +157,9 @@ def test_replay_writes_expected_frames_and_size(physics_run, tmp_path):
     assert len(frames) == expected
     assert all(f.shape == (SMALL[1], SMALL[0], 3) for f in frames)
     assert files(tmp_path) == ["replay.mp4"]  # no temporary file left behind
+    mask = os.umask(0)
+    os.umask(mask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~mask  # not mkstemp's 0600
 
 
 def test_timelapse_and_fps_set_the_frame_count(physics_run, tmp_path):
@@ -362,6 +365,16 @@ def test_bad_flags_give_one_clear_error_and_no_file(physics_run, tmp_path, flags
     assert files(tmp_path) == []
 
 
+def test_bad_output_paths(physics_run, tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        cli("render", str(physics_run), "--out", str(tmp_path / "no" / "v.mp4"))
+    with pytest.raises(ConfigError, match=r"\.mp4"):
+        cli("render", str(physics_run), "--out", str(tmp_path / "v.avi"))
+    with pytest.raises(ConfigError, match="--out"):
+        cli("render", str(physics_run))
+    assert files(tmp_path) == []
+
+
 def test_unknown_camera_lists_the_presets(physics_run, tmp_path):
     with pytest.raises(ConfigError, match="overview, orbit, top, follow"):
         render_run(physics_run, tmp_path / "v.mp4", camera="sideways")
@@ -413,6 +426,46 @@ def test_no_display_for_the_viewer(physics_run, monkeypatch):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     with pytest.raises(ConfigError, match="no display available"):
         cli("render", str(physics_run), "--viewer")
+
+
+def test_viewer_loop_draws_overlays_into_the_user_scene(physics_run, monkeypatch):
+    """With a display, --viewer plays the run in mujoco.viewer (faked here: no display)."""
+    import contextlib
+
+    import mujoco.viewer
+
+    seen = {}
+
+    class FakeHandle:
+        def __init__(self, model, data):
+            self.user_scn = mujoco.MjvScene(model, maxgeom=2000)
+            self.cam = mujoco.MjvCamera()
+            self.syncs = 0
+
+        def is_running(self) -> bool:
+            return self.syncs < 3
+
+        def lock(self):
+            return contextlib.nullcontext()
+
+        def sync(self) -> None:
+            self.syncs += 1
+            seen["ngeom"] = self.user_scn.ngeom
+            seen["lookat"] = self.cam.lookat.copy()
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc) -> None:
+            return None
+
+    monkeypatch.setenv("DISPLAY", ":99")
+    monkeypatch.setattr(mujoco.viewer, "launch_passive", FakeHandle)
+    code, _ = cli("render", str(physics_run), "--viewer", "--camera", "follow:assembler0",
+                  "--timelapse", "100")
+    assert code == 0
+    assert seen["ngeom"] > 20  # regions, robot markers, ghosts, the carried link
+    assert np.linalg.norm(seen["lookat"]) > 0
 
 
 def test_missing_egl_gives_one_install_hint(physics_run, tmp_path):

@@ -124,6 +124,10 @@ def make_parser() -> argparse.ArgumentParser:
                        help="run folder (default: runs/<structure>-<world>-s<seed>)")
     build.add_argument("--json", action="store_true", help="print the summary as JSON")
     build.add_argument("--quiet", action="store_true", help="no progress bar")
+    from trussim.render.commands import add_commands
+
+    COMMANDS.update(add_commands(sub, fmt))
+
     bench = sub.add_parser("bench", help="speed figures with ratios (nothing asserted)",
                            formatter_class=fmt)
     bench.add_argument("--quick", action="store_true", help="fewer robot counts")
@@ -133,6 +137,8 @@ def make_parser() -> argparse.ArgumentParser:
                        help="assemblers and deliverers (each) of the physics bench build")
     bench.add_argument("--physics-time", type=_positive_float, default=300.0,
                        help="simulated seconds of the physics bench build at most")
+    bench.add_argument("--render", action="store_true",
+                       help="also time the video pipeline against the bare renderer")
     return parser
 
 
@@ -149,6 +155,10 @@ def _bench(args, out) -> int:
 
         physics_run(args.physics, args.physics_robots, args.physics_robots,
                     args.physics_time, out=say)
+    if args.render:
+        from trussim.render.bench import run as render_run
+
+        render_run(out=say, quick=args.quick)
     return EXIT_OK
 
 

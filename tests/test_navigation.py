@@ -1,0 +1,54 @@
+"""Base navigation geometry: paths around boxes and the velocity command."""
+
+import math
+from itertools import pairwise
+
+import numpy as np
+
+from trussim.controllers.navigation import (
+    Box,
+    DriveParams,
+    drive_command,
+    plan_path,
+    segment_hits_box,
+)
+
+
+def test_segment_box_intersection():
+    box = Box(0.0, 1.0, 0.0, 1.0)
+    assert segment_hits_box(np.array([-1.0, 0.5]), np.array([2.0, 0.5]), box)
+    assert not segment_hits_box(np.array([-1.0, 1.5]), np.array([2.0, 1.5]), box)
+    assert not segment_hits_box(np.array([-1.0, -1.0]), np.array([-0.5, 3.0]), box)
+    assert segment_hits_box(np.array([-0.5, -0.5]), np.array([1.5, 1.5]), box)
+
+
+def test_path_goes_round_the_structure_and_is_short():
+    box = Box(0.0, 3.0, 0.0, 0.5)
+    start, goal = np.array([1.5, -1.0]), np.array([1.5, 1.5])
+    path = plan_path(start, goal, [box])
+    pts = [start, *path]
+    for a, b in pairwise(pts):
+        assert not segment_hits_box(a, b, box)
+    assert np.allclose(path[-1], goal)
+    length = sum(np.linalg.norm(b - a) for a, b in pairwise(pts))
+    # round the nearer end: via (0,0) and (0,0.5), not the far one
+    assert length < 2 * math.hypot(1.5, 1.0) + 0.6
+
+
+def test_goal_inside_an_obstacle_is_pushed_to_its_edge():
+    box = Box(0.0, 3.0, 0.0, 0.5)
+    path = plan_path(np.array([1.0, -1.0]), np.array([1.0, 0.1]), [box])
+    assert np.allclose(path[-1], [1.0, 0.0])
+
+
+def test_drive_command_heads_for_the_waypoint_and_gives_way():
+    params = DriveParams()
+    v = drive_command(np.array([0.0, 0.0, 0.0]), np.array([5.0, 0.0]), False, None, [], params)
+    assert v[0] == params.max_speed and abs(v[1]) < 1e-12
+    near = drive_command(np.array([0.0, 0.0, 0.0]), np.array([5.0, 0.0]), False, None,
+                         [np.array([0.5, 0.0])], params)
+    assert near[0] < v[0]  # a robot in the way slows it down ...
+    assert abs(near[1]) > 0  # ... and it veers to pass
+    stop = drive_command(np.array([1.0, 1.0, 0.3]), np.array([1.0, 1.0]), True, 0.3,
+                         [np.array([1.3, 1.0])], params)
+    assert np.allclose(stop, 0.0)  # at its goal it holds its place
