@@ -21,8 +21,14 @@ demo: $(STAMP)
 	$(BIN)/trussim partition a-bridge-3d --robots 4 --seed 0 --plot runs/demo-partition.png
 	$(BIN)/trussim build tests/data/portal.toml --world physics --assemblers 2 --deliverers 2 \
 		--seed 0 --out runs/demo-physics
-	@echo "outputs: runs/demo/ (kinematic a-bridge-3d), runs/demo-partition.png,"
-	@echo "         runs/demo-physics/ (MuJoCo build: final_pose.json, states.npz, scene.mjb, ...)"
+	$(BIN)/trussim render runs/demo-physics --out runs/demo-physics.mp4 --png runs/demo-physics.png
+	$(BIN)/trussim render runs/demo --out runs/demo-kinematic.mp4 --png runs/demo-kinematic.png
+	$(BIN)/trussim plot runs/demo --out runs/demo-plots
+	@echo "outputs:"
+	@echo "  runs/demo-physics.mp4, runs/demo-physics.png  MuJoCo build video and its last frame"
+	@echo "  runs/demo-physics/   physics run folder (final_pose.json, states.npz, scene.mjb, ...)"
+	@echo "  runs/demo/, runs/demo-kinematic.mp4, runs/demo-plots/  kinematic a-bridge-3d build"
+	@echo "  runs/demo-partition.png  equal-mass partition of a-bridge-3d"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -73,6 +73,7 @@ SETTLE_TOL = 0.03  # rad or m between an arm's joints and their targets at rest
 ROBOT_CLEARANCE = 0.75  # m between the base centres of a working assembler and any other
 PARKED = 0.15  # m: a robot this close to its parking pose reports that pose as its position
 DELIVERER_LANE = 2.3  # m from the structure's footprint
+STUCK_TIME = 6.0  # s without 5 cm of progress before a base steps aside
 DEPOT_DEPTH = 0.5  # m from a depot wall's mid-plane to the outer edge of its resting parts
 DOCK_SEPARATION = 0.9  # m between the docks of two deliverers at the depot at once
 DOCK_TIMEOUT = 15.0  # s for the last 0.7 m into a dock before backing out and retrying
@@ -273,6 +274,9 @@ class PhysicsWorld:
         broadcasts = {i: a.broadcast(self.base_pose(A[i])[:2]) for i, a in enumerate(assemblers)}
         held_part = [-1] * na
         a_cmds_last: list[Command] = []
+        stuck_since = [0.0] * len(robots)
+        stuck_at = [self.base_pose(r)[:2] for r in robots]
+        jam_rng = self.rng.spawn(1)[0]
         d_cmds_last: list[Command] = []
         face: list[float | None] = [None] * na  # a yaw an assembler turns to for a grasp
         carried_part = [-1] * nd
@@ -371,6 +375,21 @@ class PhysicsWorld:
             for box in self.obstacles:
                 q = box.push_out(q)
             return q
+
+        def clear_spot(k: int, p: np.ndarray) -> np.ndarray:
+            """p, or the nearest place around it (rings of 0.8 m) that no other robot is
+            heading for or parked at, and that is outside the keep-out boxes."""
+            taken = [nav[o].pose[:2] for o in range(len(robots))
+                     if o != k and nav[o].pose is not None]
+            taken += [bases[o][:2] for o in range(len(robots)) if o != k]
+            for radius in (0.0, 0.8, 1.6, 2.4):
+                for angle in (np.arange(8) * math.pi / 4 if radius else (0.0,)):
+                    q = p + radius * np.array([math.cos(angle), math.sin(angle)])
+                    if any(box.contains(q) for box in self.obstacles):
+                        continue
+                    if all(np.linalg.norm(q - t_) > ROBOT_CLEARANCE for t_ in taken):
+                        return q
+            return p
 
         def depot_spot(j: int) -> np.ndarray:
             # waiting places at the depot: a column west of the first wall, off the staging
@@ -475,7 +494,8 @@ class PhysicsWorld:
                         # a target t is where the deliverer asks t's owner: it goes to the
                         # nearest point of its lane, clear of where the assemblers work
                         set_nav(k, ("point", tuple(np.round(g, 6))),
-                                np.array([*self.lane.push_out(outside(g)), math.nan]))
+                                lambda k=k, g=g: np.array([*clear_spot(
+                                    k, self.lane.push_out(outside(g))), math.nan]))
 
             # -- procedures: the physical side of each action -------------------------------------
             for j in range(nd):
@@ -642,6 +662,22 @@ class PhysicsWorld:
                         proc[i] = None
 
             # -- actuation ---------------------------------------------------------------------
+            # a base that has not moved for a while short of its goal steps aside, then
+            # replans (robots that block each other break the tie; seeded, deterministic)
+            for k in range(len(robots)):
+                n = nav[k]
+                if n.pose is None or n.done(bases[k]) or n.precise:
+                    stuck_since[k], stuck_at[k] = t, bases[k][:2].copy()
+                    continue
+                if np.linalg.norm(bases[k][:2] - stuck_at[k]) > 0.05:
+                    stuck_since[k], stuck_at[k] = t, bases[k][:2].copy()
+                elif t - stuck_since[k] > STUCK_TIME:
+                    angle = float(jam_rng.uniform(0.0, 2.0 * math.pi))
+                    side = bases[k][:2] + 0.8 * np.array([math.cos(angle), math.sin(angle)])
+                    for box in self.obstacles:
+                        side = box.push_out(side)
+                    n.path = [side, *plan_path(side, n.pose[:2], self.obstacles)]
+                    stuck_since[k], stuck_at[k] = t, bases[k][:2].copy()
             others_xy = [b[:2] for b in bases]
             for k, rob in enumerate(robots):
                 n = nav[k]
