@@ -69,8 +69,13 @@ def segment_hits_box(a: np.ndarray, b: np.ndarray, box: Box) -> bool:
 def plan_path(start: np.ndarray, goal: np.ndarray, obstacles: list[Box]) -> list[np.ndarray]:
     """Shortest path from start to goal through the corners of the (inflated) boxes."""
     start, goal = np.asarray(start, float), np.asarray(goal, float)
+    wanted = goal
     for box in obstacles:
         goal = box.push_out(goal)
+    if not np.array_equal(goal, wanted):
+        # a goal inside a keep-out margin (a work pose beside the structure): plan to the
+        # margin, then go straight in
+        return [*plan_path(start, goal, obstacles), wanted]
     exit_point = start
     for box in obstacles:  # starting inside a keep-out margin: first step out of it
         exit_point = box.inflated(0.01).push_out(exit_point)

@@ -664,7 +664,7 @@ class PhysicsWorld:
             # -- actuation ---------------------------------------------------------------------
             # a base that has not moved for a while short of its goal steps aside, then
             # replans (robots that block each other break the tie; seeded, deterministic)
-            for k in range(len(robots)):
+            for k in range(na, len(robots)):  # deliverers only: assemblers hold their ground
                 n = nav[k]
                 if n.pose is None or n.done(bases[k]) or n.precise:
                     stuck_since[k], stuck_at[k] = t, bases[k][:2].copy()

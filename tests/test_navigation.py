@@ -35,10 +35,10 @@ def test_path_goes_round_the_structure_and_is_short():
     assert length < 2 * math.hypot(1.5, 1.0) + 0.6
 
 
-def test_goal_inside_an_obstacle_is_pushed_to_its_edge():
+def test_goal_inside_a_margin_is_reached_straight_from_its_edge():
     box = Box(0.0, 3.0, 0.0, 0.5)
     path = plan_path(np.array([1.0, -1.0]), np.array([1.0, 0.1]), [box])
-    assert np.allclose(path[-1], [1.0, 0.0])
+    assert np.allclose(path[-2], [1.0, 0.0]) and np.allclose(path[-1], [1.0, 0.1])
 
 
 def test_drive_command_heads_for_the_waypoint_and_gives_way():
