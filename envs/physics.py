@@ -664,9 +664,10 @@ class PhysicsWorld:
             # -- actuation ---------------------------------------------------------------------
             # a base that has not moved for a while short of its goal steps aside, then
             # replans (robots that block each other break the tie; seeded, deterministic)
-            for k in range(na, len(robots)):  # deliverers only: assemblers hold their ground
+            for k in range(len(robots)):
                 n = nav[k]
-                if n.pose is None or n.done(bases[k]) or n.precise:
+                holding = k < na and (n.key is None or n.key[0] == "hold" or proc[k] is not None)
+                if n.pose is None or n.done(bases[k]) or n.precise or holding:
                     stuck_since[k], stuck_at[k] = t, bases[k][:2].copy()
                     continue
                 if np.linalg.norm(bases[k][:2] - stuck_at[k]) > 0.05:
