@@ -89,7 +89,7 @@ class _Mover:
     travelled: float = 0.0
 
     def arrived(self) -> bool:
-        return self.goal is None or bool(np.array_equal(self.position, self.goal))
+        return self.goal is None or self.position.tobytes() == self.goal.tobytes()
 
     def time_to_goal(self, speed: float) -> float:
         if self.goal is None:
@@ -202,6 +202,11 @@ class KinematicWorld:
             ledger.check()
             events.append({"t": round(t, 9), "event": kind, **info})
 
+        # an agent whose last step changed nothing and whose inputs are the same again would
+        # return the same command: reuse it (a pure speed-up; the tests check equal results)
+        a_memo: list = [None] * na
+        d_memo: list = [None] * nd
+        depot_bytes = self.depot.tobytes()
         rounds_here = 0
         while True:
             # -- one synchronous round at time t ---------------------------------------
@@ -210,9 +215,18 @@ class KinematicWorld:
             r = cfg.comm_range
             aa = np.linalg.norm(a_pos[:, None, :] - a_pos[None, :, :], axis=2) <= r
             da = np.linalg.norm(d_pos[:, None, :] - a_pos[None, :, :], axis=2) <= r
+            before = [(a.state, d.state) for a, d in zip(assemblers, deliverers, strict=False)]
             a_cmds: list[Command] = []
+            everyone = bool(aa.all() and da.all())  # the usual case: all within range
+            all_bc = [broadcasts[j] for j in range(na)]
             for i, agent in enumerate(assemblers):
-                near = [broadcasts[j] for j in np.flatnonzero(aa[i]) if j != i]
+                near = ([b for j, b in enumerate(all_bc) if j != i] if everyone else
+                        [broadcasts[j] for j in np.flatnonzero(aa[i]) if j != i])
+                sig = (a_move[i].position.tobytes(), _bytes(a_move[i].goal), a_held[i],
+                       a_received[i], a_placed[i], tuple(map(id, near)))
+                if not inbox[i] and a_memo[i] is not None and a_memo[i][0] == sig:
+                    a_cmds.append(a_memo[i][1])  # same inputs, settled agent: same command
+                    continue
                 obs = AssemblerObservation(
                     id=i, time=t, position=a_move[i].position.copy(),
                     goal=None if a_move[i].goal is None else a_move[i].goal.copy(),
@@ -221,25 +235,37 @@ class KinematicWorld:
                 inbox[i] = []
                 a_received[i] = None
                 a_placed[i] = None
-                a_cmds.append(agent.step(obs))
-            before = [(a.state, d.state) for a, d in zip(assemblers, deliverers, strict=False)]
+                state = agent.state
+                cmd = agent.step(obs)
+                a_cmds.append(cmd)
+                a_memo[i] = (sig, cmd) if agent.state is state else None
             for i, c in enumerate(a_cmds):
                 broadcasts[i] = c.broadcast
+            a_bc = [broadcasts[i] for i in range(na)]
             if initial_deviation is None:
                 initial_deviation = deviation()
                 record(t)
             d_cmds: list[Command] = []
             for j, agent in enumerate(deliverers):
                 p = d_move[j].position
-                near = [broadcasts[i] for i in np.flatnonzero(da[j])]
-                at_depot = bool(np.array_equal(p, self.depot))
+                near = list(a_bc) if everyone else [broadcasts[i] for i in np.flatnonzero(da[j])]
+                at_depot = p.tobytes() == depot_bytes
+                carrying = ledger.carried_type(j)
+                sig = (p.tobytes(), _bytes(d_move[j].goal), carrying,
+                       ledger.stock() if at_depot else None, tuple(map(id, near)))
+                if d_memo[j] is not None and d_memo[j][0] == sig:
+                    d_cmds.append(d_memo[j][1])
+                    continue
                 obs = DelivererObservation(
                     id=j, time=t, position=p.copy(),
                     goal=None if d_move[j].goal is None else d_move[j].goal.copy(),
-                    arrived=d_move[j].arrived(), carrying=ledger.carried_type(j),
+                    arrived=d_move[j].arrived(), carrying=carrying,
                     at_depot=at_depot, depot_stock=ledger.stock() if at_depot else None,
                     heard=tuple(near))
-                d_cmds.append(agent.step(obs))
+                state = agent.state
+                cmd = agent.step(obs)
+                d_cmds.append(cmd)
+                d_memo[j] = (sig, cmd) if agent.state is state and not cmd.messages else None
 
             changed = any(c.messages for c in d_cmds)
             # -- the world carries the commands out --------------------------------------
@@ -357,6 +383,10 @@ class KinematicWorld:
         return KinematicResult(summary, events, trace, timing, coverage, self.density)
 
 
+def _bytes(a: np.ndarray | None) -> bytes | None:
+    return None if a is None else a.tobytes()
+
+
 def _set_goal(mover: _Mover, goal: np.ndarray | None) -> bool:
     """Point the mover at a new goal; True if that changed anything."""
     if goal is None:
@@ -364,7 +394,7 @@ def _set_goal(mover: _Mover, goal: np.ndarray | None) -> bool:
         mover.goal = None
         return changed
     goal = np.asarray(goal, dtype=float)
-    if mover.goal is not None and np.array_equal(mover.goal, goal):
+    if mover.goal is not None and mover.goal.tobytes() == goal.tobytes():
         return False
     mover.goal = goal.copy()
     return True

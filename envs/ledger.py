@@ -79,6 +79,9 @@ class PartLedger:
         return part
 
     def carried_type(self, deliverer: int) -> str | None:
+        carried = self.status == CARRIED
+        if not carried.any():
+            return None
         part = self._find(CARRIED, deliverer)
         return None if part is None else self.types[self.part_type[part]]
 
