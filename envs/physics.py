@@ -73,6 +73,8 @@ SETTLE_TOL = 0.03  # rad or m between an arm's joints and their targets at rest
 ROBOT_CLEARANCE = 0.75  # m between the base centres of a working assembler and any other
 PARKED = 0.15  # m: a robot this close to its parking pose reports that pose as its position
 DELIVERER_LANE = 2.3  # m from the structure's footprint
+PLACE_TRIES = 12  # corrections of a reach before the assembler works from another place
+STAND_TRIES = 3  # places an assembler tries before the placement is a fault
 STUCK_TIME = 6.0  # s without 5 cm of progress before a base steps aside
 DEPOT_DEPTH = 0.5  # m from a depot wall's mid-plane to the outer edge of its resting parts
 DOCK_SEPARATION = 0.9  # m between the docks of two deliverers at the depot at once
@@ -328,9 +330,10 @@ class PhysicsWorld:
                                                                self.obstacles)
             nav[k] = _Nav(key, pose, path, precise)
 
-        def approach_pose(i: int, slot: int) -> np.ndarray:
+        def approach_pose(i: int, slot: int, skip: int = 0) -> np.ndarray:
             """Where assembler i stands to work on a slot: a base pose outside the footprint
-            from which the IK reaches it, clear of where the other robots are or are going."""
+            from which the IK reaches it, clear of where the other robots are or are going
+            (the `skip` first such places excluded: they did not work)."""
             target, axis = self.slot_target(slot)
             taken = [bases[k][:2] for k in range(len(robots)) if k != i]
             taken += [nav[k].pose[:2] for k in range(na) if k != i and nav[k].pose is not None]
@@ -341,6 +344,9 @@ class PhysicsWorld:
                 yaw = math.atan2(target[1] - xy[1], target[0] - xy[0])
                 q9 = np.concatenate([[xy[0], xy[1], yaw], home_arm[i]])
                 if self.ik.solve(target, axis, q9, robot=i).converged:
+                    if skip:
+                        skip -= 1
+                        continue
                     best = np.array([xy[0], xy[1], yaw])
                     break
             if best is None:
@@ -455,7 +461,7 @@ class PhysicsWorld:
                     set_nav(i, ("slot", slot), lambda i=i, slot=slot: approach_pose(i, slot))
                 elif c.action == "place" and held_part[i] >= 0 and nav[i].done(bases[i]):
                     proc[i] = _Procedure("place", "reach", part=held_part[i],
-                                         slot=int(c.target), started=t)
+                                         slot=int(c.target), started=t, other=-1)
                 elif c.goal is None:
                     set_nav(i, ("hold", tuple(np.round(hold[i], 6))), hold[i])
             for j, c in enumerate(d_cmds):
@@ -648,14 +654,31 @@ class PhysicsWorld:
                             p.stage = "retract"
                         else:
                             p.tries += 1
-                            if p.tries > 12:
-                                reason = (f"placement failed: assembler{i} could not bring "
-                                          f"{self.slot_keys[p.slot]} within the gate "
-                                          f"({1e3 * gate.position_error:.1f} mm, "
-                                          f"{gate.angle_error:.1f} deg)")
-                            # correct the reach by the measured error of the part itself
-                            p.target = p.target + (designed.pos - now_pose.pos)
-                            arm_goal[i] = self._reach(i, p.target, designed, is_link, q9)
+                            if p.tries > PLACE_TRIES * (1 + p.other + 1):
+                                if p.other + 1 >= STAND_TRIES:
+                                    reason = (f"placement failed: assembler{i} could not "
+                                              f"bring {self.slot_keys[p.slot]} within the "
+                                              f"gate ({1e3 * gate.position_error:.1f} mm, "
+                                              f"{gate.angle_error:.1f} deg) from "
+                                              f"{STAND_TRIES} places")
+                                else:
+                                    # from here the arm cannot get there (the floor, say):
+                                    # lift it clear and work from the next place
+                                    p.other += 1
+                                    arm_goal[i] = home_arm[i]
+                                    p.stage = "restand"
+                            else:
+                                # correct the reach by the measured error of the part
+                                p.target = p.target + (designed.pos - now_pose.pos)
+                                arm_goal[i] = self._reach(i, p.target, designed, is_link, q9)
+                    elif p.stage == "restand":
+                        if _settled(arm_cmd[i], arm_goal[i], self.arm_q(r)):
+                            skip = p.other
+                            set_nav(i, ("restand", p.slot, skip),
+                                    lambda i=i, slot=p.slot, skip=skip: approach_pose(
+                                        i, slot, skip))
+                            if nav[i].done(bases[i]):
+                                p.stage = "reach"
                     elif p.stage == "retract" and _settled(arm_cmd[i], arm_goal[i],
                                                            self.arm_q(r)):
                         hold[i] = self.base_pose(r)
@@ -682,7 +705,8 @@ class PhysicsWorld:
             others_xy = [b[:2] for b in bases]
             for k, rob in enumerate(robots):
                 n = nav[k]
-                if n.pose is None or (k < na and proc[k] is not None):
+                working = k < na and proc[k] is not None and proc[k].stage != "restand"
+                if n.pose is None or working:
                     target = hold[k] if n.pose is None else n.pose
                     n_final = True
                     wp = target[:2]
