@@ -80,6 +80,7 @@ DEPOT_DEPTH = 0.5  # m from a depot wall's mid-plane to the outer edge of its re
 DOCK_SEPARATION = 0.9  # m between the docks of two deliverers at the depot at once
 DOCK_TIMEOUT = 15.0  # s for the last 0.7 m into a dock before backing out and retrying
 HANDOVER_OFFSET = 0.85  # m between an assembler and the deliverer that meets it
+HANDOVER_REACH = HANDOVER_OFFSET + 0.2  # m: farther apart, no hand-over is tried
 MEET_ANGLES = tuple(math.radians(a) for a in (0.0, 50.0, -50.0, 95.0, -95.0))
 STRUCTURE_CLEARANCE = 0.15  # m kept between a base and the structure's footprint
 
@@ -482,16 +483,22 @@ class PhysicsWorld:
                     i = int(c.target)
                     ac = a_cmds[i]
                     part_type = self.ledger.carried_type(j)
+                    close = np.linalg.norm(bases[k][:2] - bases[i][:2]) < HANDOVER_REACH
                     if (ac.action == "accept" and part_type in (ac.target or ())
                             and proc[i] is None and a_held[i] is None
-                            and nav[k].done(bases[k])):
+                            and nav[k].done(bases[k]) and close):
                         proc[i] = _Procedure("grasp", "turn", part=carried_part[j], other=j,
                                              started=t)
                         proc[k] = _Procedure("handover", "wait", part=carried_part[j],
                                              other=i, started=t)
                 elif c.action == "approach":
                     i = int(c.target)
-                    set_nav(k, ("meet", i, tuple(np.round(bases[i][:2], 3))), meet_pose(j, i))
+                    # a deliverer queued beyond arm's reach looks again for a free place
+                    # near the assembler every few seconds
+                    far = np.linalg.norm(bases[k][:2] - bases[i][:2]) >= HANDOVER_REACH
+                    again = int(t // 5.0) if far and nav[k].done(bases[k]) else 0
+                    set_nav(k, ("meet", i, tuple(np.round(bases[i][:2], 3)), again),
+                            lambda j=j, i=i: meet_pose(j, i))
                 elif c.goal is not None:
                     g = np.asarray(c.goal, dtype=float)
                     if np.allclose(g, self.depot_point):
