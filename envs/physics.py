@@ -405,9 +405,14 @@ class PhysicsWorld:
             return np.array([first.x_min - 1.0 - 0.8 * (j % 2), first.y + 1.3 - 0.8 * (j // 2),
                              math.nan])
 
+        travel = np.zeros(nd)  # metres driven by each deliverer
+        last_xy = np.array([self.base_pose(r)[:2] for r in D])
         while True:
             t = now()
             bases = [self.base_pose(r) for r in robots]
+            d_now = np.array([b[:2] for b in bases[na:]])
+            travel += np.linalg.norm(d_now - last_xy, axis=1)
+            last_xy = d_now
             # where each robot says it is: its parking pose once it has arrived there (so a
             # robot waiting in place is not a moving target), else its measured pose
             said = [nav[k].pose[:2].copy() if nav[k].pose is not None
@@ -808,7 +813,7 @@ class PhysicsWorld:
             "parts_placed": self.ledger.placed_count(),
             "parts_lost": self.ledger.lost_count(),
             "deliveries": len(deviations),
-            "mean_delivery_travel": float(np.mean([0.0])),
+            "mean_delivery_travel": float(np.mean(travel)),
             "initial_demand_deviation": float(initial_deviation or 0.0),
             "max_demand_deviation": float(max(deviations, default=initial_deviation or 0.0)),
             "max_position_error_mm": round(1e3 * max_pos_err, 4),

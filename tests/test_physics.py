@@ -38,6 +38,8 @@ def test_the_portal_is_built_and_stands(build):
     for key in ("construction_time", "mean_delivery_travel", "initial_demand_deviation",
                 "max_demand_deviation"):
         assert key in s
+    # every part came from the depot, 4 m in front: the deliverers drove far
+    assert s["mean_delivery_travel"] > 29 * 4.0 / 2
 
 
 def test_final_pose_matches_the_golden_file(build):
