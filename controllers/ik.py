@@ -70,6 +70,9 @@ class IKRequest:
     """Joint positions in :data:`IK_JOINTS` order (9 values)."""
     approach: np.ndarray | None = None
     """Preferred approach direction (world, soft); None picks a default."""
+    site_axis: np.ndarray | None = None
+    """The axis, in the grasp site's frame, to lay along ``link_axis`` (default: site x).
+    For a part already in the hand: its own axis as the hand holds it."""
 
 
 @dataclass(frozen=True)
@@ -214,6 +217,7 @@ class ArmIK:
         *,
         robot: int = 0,
         approach: Sequence[float] | None = None,
+        site_axis: Sequence[float] | None = None,
     ) -> IKSolution:
         """Joint targets that put ``robot``'s grasp site on the target (see module doc)."""
         request = IKRequest(
@@ -222,6 +226,7 @@ class ArmIK:
             None if link_axis is None else np.asarray(link_axis, dtype=float),
             np.asarray(q_current, dtype=float),
             None if approach is None else np.asarray(approach, dtype=float),
+            None if site_axis is None else np.asarray(site_axis, dtype=float),
         )
         return self.solve_many([request], max_iters)[0]
 
@@ -294,7 +299,9 @@ class ArmIK:
         for index, req in active.items():
             r = self._robots[index]
             r.frame_task.set_target(mink.SE3.from_translation(req.target_pos))
-            site_x = config.data.site(r.names.grasp_site).xmat.reshape(3, 3)[:, 0]
+            local = np.array([1.0, 0.0, 0.0]) if req.site_axis is None else _unit(req.site_axis)
+            r.axis_task.set_axis(local)
+            site_x = config.data.site(r.names.grasp_site).xmat.reshape(3, 3) @ local
             if req.link_axis is not None:
                 axis = _unit(req.link_axis)
                 axis = axis if site_x.dot(axis) >= 0 else -axis
@@ -390,7 +397,8 @@ class ArmIK:
         pos_err = float(np.linalg.norm(site.xpos - req.target_pos))
         if axis is None:
             return pos_err, 0.0
-        cos = abs(float(site.xmat.reshape(3, 3)[:, 0].dot(axis)))
+        local = np.array([1.0, 0.0, 0.0]) if req.site_axis is None else _unit(req.site_axis)
+        cos = abs(float((site.xmat.reshape(3, 3) @ local).dot(axis)))
         return pos_err, math.degrees(math.acos(min(1.0, cos)))
 
     def _clip(self, qpos: np.ndarray) -> np.ndarray:

@@ -638,7 +638,7 @@ class PhysicsWorld:
                     is_link = len(self.truss.slots[p.slot].nodes) == 2
                     if p.stage == "reach":
                         p.target = designed.pos.copy()
-                        arm_goal[i] = self._reach(i, p.target, designed, is_link, q9)
+                        arm_goal[i] = self._reach(i, p.target, designed, is_link, q9, p.part)
                         p.stage = "align"
                     elif p.stage == "align" and _settled(arm_cmd[i], arm_goal[i],
                                                          self.arm_q(r)):
@@ -682,7 +682,8 @@ class PhysicsWorld:
                             else:
                                 # correct the reach by the measured error of the part
                                 p.target = p.target + (designed.pos - now_pose.pos)
-                                arm_goal[i] = self._reach(i, p.target, designed, is_link, q9)
+                                arm_goal[i] = self._reach(i, p.target, designed, is_link, q9,
+                                                          p.part)
                     elif p.stage == "restand":
                         if _settled(arm_cmd[i], arm_goal[i], self.arm_q(r)):
                             skip = p.other
@@ -842,9 +843,15 @@ class PhysicsWorld:
         return pose.pos.copy(), (pose.axis(0) if is_link else None)
 
     def _reach(self, i: int, target: np.ndarray, designed: Pose, is_link: bool,
-               q9: np.ndarray) -> np.ndarray:
+               q9: np.ndarray, part: int | None = None) -> np.ndarray:
+        """Arm targets that bring the held part's axis along the designed one: the IK aligns
+        the part's own axis as the hand holds it (a grasp is gated on position only)."""
         axis = designed.axis(0) if is_link else None
-        return self.ik.solve(target, axis, q9, robot=i).q_targets
+        site_axis = None
+        if is_link and part is not None:
+            site = Pose.of_site(self.data, self.scene.assemblers[i].holder_site_id)
+            site_axis = site.mat.T @ self.part_pose(part).axis(0)
+        return self.ik.solve(target, axis, q9, robot=i, site_axis=site_axis).q_targets
 
     def _stand_candidates(self, target: np.ndarray) -> list[np.ndarray]:
         """Base positions to try for a target: on the footprint's margin in front of or
