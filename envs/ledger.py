@@ -49,6 +49,14 @@ class PartLedger:
         self.status[part], self.holder[part] = CARRIED, deliverer
         return part
 
+    def dispense_part(self, part: int, deliverer: int) -> None:
+        """This very part leaves the depot on a deliverer (the physics world picks which)."""
+        if self.status[part] != DEPOT:
+            raise ConservationError(f"part {part} is not in the depot")
+        if self._find(CARRIED, deliverer) is not None:
+            raise ConservationError(f"deliverer{deliverer} already carries a part")
+        self.status[part], self.holder[part] = CARRIED, deliverer
+
     def restock(self, deliverer: int) -> int:
         part = self._need(CARRIED, deliverer)
         self.status[part], self.holder[part] = DEPOT, -1

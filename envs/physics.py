@@ -43,7 +43,7 @@ from trussim.controllers.messages import (
 )
 from trussim.controllers.navigation import Box, DriveParams, drive_command, plan_path, wrap
 from trussim.envs.coverage_run import CoverageRun, initial_deployment, run_coverage
-from trussim.envs.ledger import CARRIED, DEPOT, PartLedger
+from trussim.envs.ledger import DEPOT, PartLedger
 from trussim.envs.welds import WeldPool, grasp_gate, placement_gate
 from trussim.errors import ConfigError
 from trussim.models.density import target_density
@@ -561,7 +561,7 @@ class PhysicsWorld:
                                                                self.part_body(p.part),
                                                                eq_id=cradle_weld[j])
                                 weld("cradle", eq)
-                                self._dispense(p.part, j)
+                                self.ledger.dispense_part(p.part, j)
                                 carried_part[j] = p.part
                                 reserved.discard(p.part)
                                 event("pickup", robot=f"deliverer{j}", part=p.part,
@@ -888,13 +888,6 @@ class PhysicsWorld:
             if all(np.linalg.norm(dock - np.asarray(b)) > DOCK_SEPARATION for b in busy_docks):
                 return int(part)
         return None
-
-    def _dispense(self, part: int, deliverer: int) -> None:
-        """The ledger's side of a pick-up of this very part."""
-        led = self.ledger
-        if led.status[part] != DEPOT:
-            raise RuntimeError(f"part {part} is not in the depot")
-        led.status[part], led.holder[part] = CARRIED, deliverer
 
     def _dispenser(self, part: int):
         return self.scene.depot.for_slot(self.slot_keys[part])
