@@ -277,6 +277,7 @@ class PhysicsWorld:
         broadcasts = {i: a.broadcast(self.base_pose(A[i])[:2]) for i, a in enumerate(assemblers)}
         held_part = [-1] * na
         a_cmds_last: list[Command] = []
+        last_good: list = [d.qpos.copy(), float(d.time)]  # the state before each step
         stuck_since = [0.0] * len(robots)
         stuck_at = [self.base_pose(r)[:2] for r in robots]
         jam_rng = self.rng.spawn(1)[0]
@@ -758,7 +759,11 @@ class PhysicsWorld:
                 prev_parts = parts_xyz
                 rows.append(self._row(assemblers, deliverers, centres, H))
             for _ in range(PHYSICS_SUBSTEPS):
+                np.copyto(last_good[0], d.qpos)
+                last_good[1] = d.time
                 mujoco.mj_step(m, d)
+                if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+                    break  # MuJoCo has reset the state: keep the one before the fault
             tick += 1
             if self.debug is not None and tick % 250 == 0:
                 self.debug(locals())
@@ -786,10 +791,22 @@ class PhysicsWorld:
             if finished_at is not None and now() - finished_at >= cfg.settle_time:
                 break
 
+        faulted = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
+        if faulted:
+            # after an unstable step MuJoCo resets the data; report (and record) the state
+            # just before it from a separate MjData, leaving the simulation's own untouched
+            probe = mujoco.MjData(m)
+            probe.qpos[:] = last_good[0]
+            probe.time = last_good[1]
+            probe.eq_active[:] = d.eq_active
+            mujoco.mj_kinematics(m, probe)
+            self.data = probe
         rows.append(self._row(assemblers, deliverers, centres, H))
         wall = time.perf_counter() - wall0
-        mujoco.mj_forward(m, d)
+        if not faulted:
+            mujoco.mj_forward(m, d)
         final_pose, max_pos_err, max_ang_err = self._final_pose()
+        d = self.data
         settle_move = None
         if finished_at is not None:
             end = np.array([d.xpos[self.part_body(p)] for p in range(self.ledger.total)])
