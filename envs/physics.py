@@ -143,6 +143,7 @@ class _Procedure:
     started: float = 0.0
     target: np.ndarray | None = None  # IK target of the grasp site
     tries: int = 0
+    stands: int = 0  # places an assembler has already worked from, for this placement
 
 
 @dataclass
@@ -468,7 +469,7 @@ class PhysicsWorld:
                     set_nav(i, ("slot", slot), lambda i=i, slot=slot: approach_pose(i, slot))
                 elif c.action == "place" and held_part[i] >= 0 and nav[i].done(bases[i]):
                     proc[i] = _Procedure("place", "reach", part=held_part[i],
-                                         slot=int(c.target), started=t, other=-1)
+                                         slot=int(c.target), started=t)
                 elif c.goal is None:
                     set_nav(i, ("hold", tuple(np.round(hold[i], 6))), hold[i])
             for j, c in enumerate(d_cmds):
@@ -667,8 +668,8 @@ class PhysicsWorld:
                             p.stage = "retract"
                         else:
                             p.tries += 1
-                            if p.tries > PLACE_TRIES * (1 + p.other + 1):
-                                if p.other + 1 >= STAND_TRIES:
+                            if p.tries > PLACE_TRIES * (1 + p.stands):
+                                if p.stands + 1 >= STAND_TRIES:
                                     reason = (f"placement failed: assembler{i} could not "
                                               f"bring {self.slot_keys[p.slot]} within the "
                                               f"gate ({1e3 * gate.position_error:.1f} mm, "
@@ -677,7 +678,7 @@ class PhysicsWorld:
                                 else:
                                     # from here the arm cannot get there (the floor, say):
                                     # lift it clear and work from the next place
-                                    p.other += 1
+                                    p.stands += 1
                                     arm_goal[i] = home_arm[i]
                                     p.stage = "restand"
                             else:
@@ -687,7 +688,7 @@ class PhysicsWorld:
                                                           p.part)
                     elif p.stage == "restand":
                         if _settled(arm_cmd[i], arm_goal[i], self.arm_q(r)):
-                            skip = p.other
+                            skip = p.stands
                             set_nav(i, ("restand", p.slot, skip),
                                     lambda i=i, slot=p.slot, skip=skip: approach_pose(
                                         i, slot, skip))
