@@ -107,21 +107,29 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
     result = KinematicWorld(truss, config, np.random.default_rng(seed)).run()
     summary = dict(result.summary, seed=seed)
     if out is not None:
-        run_info = {"structure": truss.to_dict(), "structure_name": truss.name,
-                    "world": world, "seed": seed, "config": config.__dict__,
-                    "versions": versions()}
-
-        def fill(folder: Path) -> None:
-            dump_json(summary, folder / "summary.json")
-            dump_json(result.timing, folder / "timing.json")
-            dump_json(run_info, folder / "run.json")
-            write_events(result.events, folder / "events.jsonl")
-            write_npz(result.trace, folder / "trace.npz")
-
-        write_run_folder(out, fill)
+        _write_run(out, truss, "kinematic", seed, config, summary, result)
     if progress is not None:
         progress(1.0)
     return summary
+
+
+def _write_run(out, truss: Truss, world: str, seed: int, config, summary: dict, result,
+               extra: dict | None = None, more=None) -> None:
+    """The files every run folder holds; `more(folder)` adds a world's own."""
+    run_info = {"structure": truss.to_dict(), "structure_name": truss.name, "world": world,
+                "seed": seed, "config": config.__dict__, "versions": versions(),
+                **(extra or {})}
+
+    def fill(folder: Path) -> None:
+        dump_json(summary, folder / "summary.json")
+        dump_json(result.timing, folder / "timing.json")
+        dump_json(run_info, folder / "run.json")
+        write_events(result.events, folder / "events.jsonl")
+        write_npz(result.trace, folder / "trace.npz")
+        if more is not None:
+            more(folder)
+
+    write_run_folder(out, fill)
 
 
 def _build_physics(truss: Truss, *, assemblers: int, deliverers: int, comm_range: float,
@@ -137,23 +145,15 @@ def _build_physics(truss: Truss, *, assemblers: int, deliverers: int, comm_range
     result = world.run()
     summary = dict(result.summary, seed=seed)
     if out is not None:
-        run_info = {"structure": truss.to_dict(), "structure_name": truss.name,
-                    "world": "physics", "seed": seed, "config": config.__dict__,
-                    "versions": versions(),
-                    "states_rate_hz": config.record_rate, "control_rate_hz": 50.0,
-                    "physics_dt": 0.002}
 
-        def fill(folder: Path) -> None:
-            dump_json(summary, folder / "summary.json")
-            dump_json(result.timing, folder / "timing.json")
-            dump_json(run_info, folder / "run.json")
+        def physics_files(folder: Path) -> None:
             dump_json(result.final_pose, folder / "final_pose.json")
-            write_events(result.events, folder / "events.jsonl")
-            write_npz(result.trace, folder / "trace.npz")
             np.savez_compressed(folder / "states.npz", **result.states)
             result.scene.save(folder / "scene.mjb")
 
-        write_run_folder(out, fill)
+        _write_run(out, truss, "physics", seed, config, summary, result,
+                   extra={"states_rate_hz": config.record_rate, "control_rate_hz": 50.0,
+                          "physics_dt": 0.002}, more=physics_files)
     if progress is not None:
         progress(1.0)
     return summary
