@@ -20,14 +20,13 @@ from trussim.controllers.construction import BuildRules
 from trussim.controllers.coverage import CoverageParams, EqualMassCoverage, cost
 from trussim.controllers.deliverer import POLICIES, DelivererAgent
 from trussim.controllers.messages import (
-    ASSEMBLER_CODES,
-    DELIVERER_CODES,
     AssemblerObservation,
     Command,
     DelivererObservation,
 )
 from trussim.envs.coverage_run import CoverageRun, initial_deployment, run_coverage
 from trussim.envs.ledger import PartLedger
+from trussim.envs.trace import algorithm_row, demand_deviation
 from trussim.errors import ConfigError
 from trussim.models.density import Density, target_density
 from trussim.models.truss import Truss
@@ -179,24 +178,12 @@ class KinematicWorld:
             return np.array([m.position for m in movers]).reshape(len(movers), cfg.dim)
 
         def record(now: float) -> None:
-            demand = np.array([a.demand() for a in assemblers], dtype=int)
-            trace_rows.append({
-                "t": now,
-                "positions": np.vstack([positions(a_move), positions(d_move)]),
-                "states": np.array([ASSEMBLER_CODES[a.state] for a in assemblers]
-                                   + [DELIVERER_CODES[d.state] for d in deliverers]),
-                "masses": np.array([a.mass for a in assemblers]),
-                "demand": demand.sum(axis=1),
-                "demand_by_type": demand,
-                "H": H_final,
-                "centres": centres,
-                "part_status": ledger.status.copy(),
-                "slot_placed": ledger.slot_placed.copy(),
-            })
+            trace_rows.append(algorithm_row(
+                now, np.vstack([positions(a_move), positions(d_move)]), assemblers,
+                deliverers, centres, H_final, ledger))
 
         def deviation() -> float:
-            totals = np.array([sum(a.demand()) for a in assemblers], dtype=float)
-            return float(np.abs(totals - totals.mean()).max())
+            return demand_deviation(assemblers)
 
         def event(kind: str, **info) -> None:
             ledger.check()

@@ -35,8 +35,6 @@ from trussim.controllers.coverage import CoverageParams, EqualMassCoverage, cost
 from trussim.controllers.deliverer import POLICIES, DelivererAgent
 from trussim.controllers.ik import ArmIK, Footprint
 from trussim.controllers.messages import (
-    ASSEMBLER_CODES,
-    DELIVERER_CODES,
     AssemblerObservation,
     Command,
     DelivererObservation,
@@ -44,6 +42,7 @@ from trussim.controllers.messages import (
 from trussim.controllers.navigation import Box, DriveParams, drive_command, plan_path, wrap
 from trussim.envs.coverage_run import CoverageRun, initial_deployment, run_coverage
 from trussim.envs.ledger import DEPOT, PartLedger
+from trussim.envs.trace import algorithm_row, demand_deviation
 from trussim.envs.welds import WeldPool, grasp_gate, placement_gate
 from trussim.errors import ConfigError
 from trussim.models.density import target_density
@@ -315,8 +314,7 @@ class PhysicsWorld:
             events.append({"t": round(now(), 6), "event": kind, **info})
 
         def deviation() -> float:
-            totals = np.array([sum(a.demand()) for a in assemblers], dtype=float)
-            return float(np.abs(totals - totals.mean()).max())
+            return demand_deviation(assemblers)
 
         def weld(kind: str, eq: int) -> None:
             weld_log.append((tick, kind, eq, int(m.eq_obj1id[eq]), int(m.eq_obj2id[eq]),
@@ -947,19 +945,10 @@ class PhysicsWorld:
 
     def _row(self, assemblers, deliverers, centres, H) -> dict:
         d = self.data
-        demand = np.array([a.demand() for a in assemblers], dtype=int)
+        positions = np.array([self.base_pose(r)[:2] for r in self.scene.robot_indices])
         return {
-            "t": float(d.time),
-            "positions": np.array([self.base_pose(r)[:2] for r in self.scene.robot_indices]),
-            "states": np.array([ASSEMBLER_CODES[a.state] for a in assemblers]
-                               + [DELIVERER_CODES[x.state] for x in deliverers]),
-            "masses": np.array([a.mass for a in assemblers]),
-            "demand": demand.sum(axis=1),
-            "demand_by_type": demand,
-            "H": H,
-            "centres": centres,
-            "part_status": self.ledger.status.copy(),
-            "slot_placed": self.ledger.slot_placed.copy(),
+            **algorithm_row(float(d.time), positions, assemblers, deliverers, centres, H,
+                            self.ledger),
             "qpos": d.qpos.astype(np.float32).copy(),
             "eq_active": d.eq_active.astype(bool).copy(),
             "eq_obj1id": self.model.eq_obj1id.astype(np.int32).copy(),
