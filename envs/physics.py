@@ -46,8 +46,15 @@ from trussim.envs.trace import algorithm_row, demand_deviation
 from trussim.envs.welds import WeldPool, grasp_gate, placement_gate
 from trussim.errors import ConfigError
 from trussim.models.density import target_density
-from trussim.models.parts import Pose
-from trussim.models.robots import BASE_RADIUS, BIT_GROUND, BIT_PARTS, BIT_ROBOT
+from trussim.models.parts import Pose, align_x_axis
+from trussim.models.robots import (
+    ASSEMBLER,
+    BASE_RADIUS,
+    BIT_GROUND,
+    BIT_PARTS,
+    BIT_ROBOT,
+    DELIVERER,
+)
 from trussim.models.scene import Scene, build_scene
 from trussim.models.truss import Truss
 
@@ -58,13 +65,16 @@ ARRIVE_TOL = 0.03  # m, base at its navigation goal
 ARRIVE_YAW_TOL = math.radians(4.0)
 DOCK_TOL = 0.006  # m: staging and dock poses at the depot are reached this precisely
 DOCK_YAW_TOL = math.radians(0.7)
-DOCK_SPEED = 0.15  # m/s at the depot
-JOINT_RATE = 0.6  # rad/s, arm joint targets move at most this fast
+DOCK_SPEED = 0.3  # m/s at the depot
+DRIVE_MARGIN = 0.9  # of a base's top speed and yaw rate that navigation uses
+JOINT_RATE = 1.0  # rad/s, arm joint targets move at most this fast
 LIFT_RATE = 0.3  # m/s
-#: A bound on any end effector or carrier speed: the base (0.8 m/s, turning at 1.2 rad/s
-#: with the hand 1.5 m out) plus the lift and five arm joints at their rates with the hand at
-#: most 1.2 m from each axis. Trace tests use it.
-TOP_PART_SPEED = 0.8 + 1.2 * 1.5 + LIFT_RATE + 5 * JOINT_RATE * 1.2
+#: A bound on any end effector or carrier speed: the fastest base at its top speed, turning
+#: at the highest yaw rate with the part 1.5 m from its axis, plus the lift and five arm joints
+#: at their rates with the hand at most 1.2 m from each axis. Trace tests use it.
+TOP_PART_SPEED = (max(DELIVERER.max_base_speed, ASSEMBLER.max_base_speed)
+                  + max(DELIVERER.max_base_yaw_rate, ASSEMBLER.max_base_yaw_rate) * 1.5
+                  + LIFT_RATE + 5 * JOINT_RATE * 1.2)
 GRASP_GATE = 0.01  # m
 PLACE_GATE = 0.005  # m
 PLACE_ANGLE_GATE = 3.0  # degrees
@@ -77,7 +87,7 @@ STAND_TRIES = 3  # places an assembler tries before the placement is a fault
 STUCK_TIME = 6.0  # s without 5 cm of progress before a base steps aside
 DEPOT_DEPTH = 0.5  # m from a depot wall's mid-plane to the outer edge of its resting parts
 DOCK_SEPARATION = 0.9  # m between the docks of two deliverers at the depot at once
-DOCK_TIMEOUT = 15.0  # s for the last 0.7 m into a dock before backing out and retrying
+DOCK_TIMEOUT = 6.0  # s for the last 0.7 m into a dock before backing out and retrying
 HANDOVER_OFFSET = 0.85  # m between an assembler and the deliverer that meets it
 HANDOVER_REACH = HANDOVER_OFFSET + 0.2  # m: farther apart, no hand-over is tried
 MEET_ANGLES = tuple(math.radians(a) for a in (0.0, 50.0, -50.0, 95.0, -95.0))
@@ -195,9 +205,13 @@ class PhysicsWorld:
         first = self.scene.depot.spines[0]
         #: the point the deliverers know as "the depot": in front of its first wall
         self.depot_point = np.array([first.x_min - 1.4, first.y + 1.3])
-        self.drive = DriveParams()
+        #: drive limits per robot kind, a little under what the base actuators can do
+        self.drive = {kind: DriveParams(max_speed=DRIVE_MARGIN * names.max_base_speed,
+                                        max_yaw_rate=DRIVE_MARGIN * names.max_base_yaw_rate)
+                      for kind, names in (("assembler", ASSEMBLER), ("deliverer", DELIVERER))}
         self._welded: dict[int, Pose] = {}
-        self.debug = None  # a callable given the loop's locals every 5 s (for diagnosis)
+        self.debug = None  # a callable given the loop's locals every debug_every ticks ...
+        self.debug_every = 250  # ... (for diagnosis)
 
     # -- set-up ----------------------------------------------------------------------------
     def _filter_arm_part_contacts(self) -> None:
@@ -735,7 +749,7 @@ class PhysicsWorld:
                 if n_final and yaw_goal is None:
                     yaw_goal = float(bases[k][2])
                 near = [others_xy[o] for o in range(len(robots)) if o != k]
-                params = self.drive
+                params = self.drive[rob.kind]
                 if n.precise:
                     params = DriveParams(max_speed=DOCK_SPEED, give_way=0.0)
                 v = drive_command(bases[k], wp, n_final, yaw_goal, near, params)
@@ -764,7 +778,7 @@ class PhysicsWorld:
                 if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
                     break  # MuJoCo has reset the state: keep the one before the fault
             tick += 1
-            if self.debug is not None and tick % 250 == 0:
+            if self.debug is not None and tick % self.debug_every == 0:
                 self.debug(locals())
             if self.progress is not None and tick % 250 == 0:
                 self.progress(self.ledger.placed_count() / self.ledger.total)
@@ -889,8 +903,8 @@ class PhysicsWorld:
         return gate
 
     def welded_pose(self, slot: int) -> Pose:
-        """Where the structure holds a placed part: its designed pose (a hub keeps the
-        orientation it had when it was welded)."""
+        """Where the structure holds a placed part: its designed position; a hub keeps the
+        orientation it had when it was welded, a link the designed axis with its own roll."""
         return self._welded[slot]
 
     def _next_part(self, part_type: str, reserved: set[int], busy_docks: list) -> int | None:
@@ -917,8 +931,11 @@ class PhysicsWorld:
         key = self.slot_keys[slot]
         designed = self.scene.designed_pose(key)
         body = self.part_body(part)
-        if len(s.nodes) == 1:
-            designed = Pose(designed.pos, self.part_pose(part).quat)
+        now_quat = self.part_pose(part).quat
+        if len(s.nodes) == 1:  # a hub is a sphere: it keeps its orientation
+            designed = Pose(designed.pos, now_quat)
+        else:  # a round link keeps its roll and its ends (see align_x_axis)
+            designed = Pose(designed.pos, align_x_axis(now_quat, designed.axis(0)))
         self._welded[slot] = designed
         own = self.scene.parts[self.slot_keys[part]].weld_id
         partners: list[tuple[int, Pose]] = []

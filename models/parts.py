@@ -167,6 +167,28 @@ def axis_quat(x_axis: Sequence[float]) -> np.ndarray:
     return mat_to_quat(np.column_stack([x, y, z]))
 
 
+def align_x_axis(quat: Sequence[float], axis: Sequence[float]) -> np.ndarray:
+    """The orientation nearest ``quat`` whose x axis lies along ``axis`` (either way).
+
+    A round link is the same part rolled about its axis or turned end for end, so the
+    structure holds it at the designed axis with its own roll and ends: welding it at the
+    designed roll instead would spin it (up to 180 degrees) in a few milliseconds.
+    """
+    rot = quat_to_mat(_unit_quat(quat))
+    x = rot[:, 0]
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    if x @ a < 0.0:
+        a = -a
+    v = np.cross(x, a)
+    s, c = float(np.linalg.norm(v)), float(x @ a)
+    if s < 1e-12:
+        return mat_to_quat(rot)
+    k = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]]) / s
+    turn = np.eye(3) + s * k + (1.0 - c) * (k @ k)  # Rodrigues: x onto a, about x cross a
+    return mat_to_quat(turn @ rot)
+
+
 @dataclass(frozen=True, eq=False)
 class Pose:
     """A rigid frame: position (m) and unit quaternion (w, x, y, z), both in the world."""

@@ -182,8 +182,8 @@ class DelivererNames:
     home_key: str = _name("home")
 
     carry_height: float = 0.68
-    max_base_speed: float = 1.0
-    max_base_yaw_rate: float = 1.5
+    max_base_speed: float = 1.5
+    max_base_yaw_rate: float = 2.5
 
     @property
     def joints(self) -> tuple[str, ...]:

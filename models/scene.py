@@ -88,6 +88,8 @@ WELD_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 """Impedance 0.9999 throughout: with 0.99 0.999 0.001 a 0.5 m horizontal link cantilevered
 from a world-welded hub sags 1.6 mm (3.1 mm at 45 degrees, 2 mm in the loop-welded bridge);
 with 0.9999 it is 0.11 mm (0.18 mm, 0.04 mm). The time constant is the 2 * dt minimum."""
+PART_WELD_INVWEIGHT_ROT = 10.0
+"""Rotational ``body_invweight0`` of every part, 1/(kg m^2): see :func:`stiffen_part_welds`."""
 ROBOT_SPACING = 1.0
 ASSEMBLER_STANDOFF = 0.7
 """Default assembler row: this far in front (-y) of the structure (m)."""
@@ -400,7 +402,24 @@ def build_scene(
         _add_weld(spec, f"weld_spare_{k:03d}", "world", specs[k % len(specs)].name)
 
     model = add_home_key(spec, robots)
+    stiffen_part_welds(model, [model.body(part.name).id for part in specs])
     return _index(model, spec, truss, robots, depot, spawn, n_spare)
+
+
+def stiffen_part_welds(model: mujoco.MjModel, part_bodies: Sequence[int]) -> None:
+    """Give the parts the rotational ``body_invweight0`` of a 0.1 kg m^2 body.
+
+    MuJoCo scales a constraint's softness by the mean inverse inertia of its bodies at qpos0
+    (``body_invweight0``): the same solref and solimp make a weld on a 9e-5 kg m^2 hub, or on a
+    thin link whose axial inertia is 4e-5 kg m^2, about a thousand times softer in rotation
+    than in translation. A half-built a-bridge-3d then leans 5 cm under its own weight, a part
+    placed at its designed pose is welded 5 cm from where its neighbours are, and the network
+    goes unstable. With this value the same build holds to 0.05 mm. Only the constraint
+    regularisation changes; the bodies' masses and inertias, hence the dynamics, do not. The
+    compiled ``.mjb`` keeps it (``.xml`` does not: the compiler recomputes it).
+    """
+    for body in part_bodies:
+        model.body_invweight0[body, 1] = PART_WELD_INVWEIGHT_ROT
 
 
 def _robot_index(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 
@@ -26,7 +27,14 @@ from trussim.models.robots import (
     PART_CONTYPE,
     robots_only_model,
 )
-from trussim.models.scene import WELD_SOLIMP, WELD_SOLREF, Scene, SpawnPoses, build_scene
+from trussim.models.scene import (
+    PART_WELD_INVWEIGHT_ROT,
+    WELD_SOLIMP,
+    WELD_SOLREF,
+    Scene,
+    SpawnPoses,
+    build_scene,
+)
 from trussim.models.truss import CONNECTOR, load_structure
 
 OBJ = mujoco.mjtObj
@@ -300,6 +308,21 @@ def test_robots_spawn_clear(scene):
     assert len(scene.spawn.assemblers) == 4
 
 
+def test_parts_carry_the_weld_stiffening_and_robots_do_not(scene):
+    """Every part's rotational invweight0 is the stiffening value; the compiler's own value
+    (what a robot keeps) is orders of magnitude larger for hubs and links."""
+    model = scene.model
+    compiled = copy.copy(model)
+    mujoco.mj_setConst(compiled, mujoco.MjData(compiled))
+    part_bodies = {p.body_id for p in scene.parts.values()}
+    for body in part_bodies:
+        assert model.body_invweight0[body, 1] == PART_WELD_INVWEIGHT_ROT
+        assert compiled.body_invweight0[body, 1] > 100 * PART_WELD_INVWEIGHT_ROT
+        assert model.body_invweight0[body, 0] == compiled.body_invweight0[body, 0]
+    others = [b for b in range(model.nbody) if b not in part_bodies]
+    np.testing.assert_array_equal(model.body_invweight0[others], compiled.body_invweight0[others])
+
+
 def test_spawn_poses_must_match_the_teams(truss):
     spawn = SpawnPoses(((0.0, -1.0, 0.0),), ())
     with pytest.raises(SceneError, match="spawn"):
@@ -311,7 +334,8 @@ def test_spawn_poses_must_match_the_teams(truss):
 def test_save_reloads_the_model(scene, tmp_path):
     model = scene.model
     mjb = mujoco.MjModel.from_binary_path(str(scene.save(tmp_path / "scene.mjb")))
-    for field in ("body_mass", "geom_size", "eq_data", "key_qpos", "geom_contype", "qpos0"):
+    for field in ("body_mass", "geom_size", "eq_data", "key_qpos", "geom_contype", "qpos0",
+                  "body_invweight0"):
         np.testing.assert_array_equal(getattr(mjb, field), getattr(model, field), field)
     xml = mujoco.MjModel.from_xml_path(str(scene.save(tmp_path / "scene.xml")))
     for count in ("nbody", "njnt", "ngeom", "nsite", "nu", "neq", "nkey", "ncam", "nlight"):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import itertools
 import math
 
 import mujoco
@@ -14,10 +15,11 @@ from trussim.envs.welds import (
     grasp_gate,
     placement_gate,
     relative_pose,
+    rotation_angle_deg,
     weld_error,
 )
 from trussim.errors import SceneError
-from trussim.models.parts import Pose, axis_quat, quat_mul
+from trussim.models.parts import Pose, align_x_axis, axis_quat, quat_mul
 from trussim.models.scene import Scene, build_scene
 from trussim.models.truss import LinkType, Truss
 
@@ -245,6 +247,47 @@ def test_structural_chain_holds_within_a_millimetre(end):
     assert worst < 1e-3, f"the chain moved {worst * 1e3:.3f} mm"
 
 
+def cantilever_truss() -> Truss:
+    """A post and a 1.5 m arm at 0.5 m: nothing braces it but the welds' own stiffness."""
+    nodes = np.array([(0, 0, 0), (0, 0, 0.5), (0.5, 0, 0.5), (1.0, 0, 0.5), (1.5, 0, 0.5)],
+                     dtype=float)
+    edges = ((0, 1), (1, 2), (2, 3), (3, 4))
+    return Truss("cantilever", nodes, edges, ("side",) * 4, {"side": SIDE}, (0,))
+
+
+def _cantilever_tip_sag(recompute_invweight: bool) -> float:
+    scene = build_scene(cantilever_truss(), 0, 0)
+    model = scene.model
+    if recompute_invweight:  # what the compiler gives: light hubs, thin links
+        mujoco.mj_setConst(model, mujoco.MjData(model))
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, scene.home_key)
+    chain = ["node:0"]
+    for u, v in scene.truss.edges:
+        chain += [f"edge:{u}-{v}", f"node:{v}"]
+    for key in chain:
+        part, pose = scene.parts[key], scene.designed_pose(key)
+        data.qpos[part.qpos_adr : part.qpos_adr + 7] = [*pose.pos, *pose.quat]
+    mujoco.mj_forward(model, data)
+    pool = WeldPool(model, scene.welds.all)
+    pool.attach_designed(data, 0, scene.parts["node:0"].body_id,
+                         *_pose(scene.designed_pose("node:0")))
+    for a, b in itertools.pairwise(chain):
+        rel = scene.designed_pose(b).relative_to(scene.designed_pose(a))
+        pool.attach_designed(data, scene.parts[a].body_id, scene.parts[b].body_id, rel.pos,
+                             rel.quat)
+    run(model, data, 2.0)
+    tip = scene.parts["node:4"].body_id
+    return float(np.linalg.norm(data.xpos[tip] - scene.designed_pose("node:4").pos))
+
+
+def test_stiffened_welds_hold_a_long_cantilever():
+    """With the parts' invweight0 stiffening the 1.5 m arm sags hundredths of a millimetre;
+    with the compiler's values the same welds let it sag centimetres' worth (> 5 mm)."""
+    assert _cantilever_tip_sag(False) < 1e-4
+    assert _cantilever_tip_sag(True) > 5e-3
+
+
 def _pose(pose: Pose) -> tuple[np.ndarray, np.ndarray]:
     return pose.pos, pose.quat
 
@@ -277,6 +320,24 @@ def test_placement_gate_thresholds_and_link_symmetries():
     assert placement_gate(_turned(hub, (0, 0, 1), 2.0), hub, False).ok
     rolled_hub = placement_gate(_turned(hub, (1, 0, 0), 37.0), hub, False)
     assert not rolled_hub.ok and rolled_hub.angle_error == pytest.approx(37.0)
+
+
+@pytest.mark.parametrize("roll, flip", [(0.0, False), (150.0, False), (37.0, True)])
+def test_align_x_axis_keeps_roll_and_ends_and_turns_least(roll, flip):
+    """The structure's hold on a link: the designed axis, reached by the smallest turn, so a
+    link rolled or flipped in the hand is not spun when it is welded."""
+    designed = Pose([0.0, 0.0, 0.0], axis_quat([1.0, 0.3, 0.5]))
+    held = _turned(designed, (1, 0, 0), roll)
+    if flip:
+        held = _turned(held, (0, 0, 1), 180.0)
+    held = _turned(held, (0, 1, 0), 2.5)  # 2.5 degrees off the axis, as a gate would pass
+    aligned = Pose(held.pos, align_x_axis(held.quat, designed.axis(0)))
+    assert abs(aligned.axis(0) @ designed.axis(0)) == pytest.approx(1.0, abs=1e-12)
+    assert (aligned.axis(0) @ designed.axis(0) < 0) == flip
+    assert rotation_angle_deg(held, aligned) == pytest.approx(2.5, abs=1e-6)
+    # a weld at the designed roll would have turned it by the roll (or the flip) as well
+    if roll or flip:
+        assert rotation_angle_deg(held, designed) > 30.0
 
 
 def test_grasp_gate_is_a_centimetre():

@@ -32,7 +32,7 @@
       </default>
       <default class="dlv_base_dof">
         <joint limited="false" damping="0" armature="0"/>
-        <velocity forcerange="-500 500" ctrlrange="-1 1" kv="600"/>
+        <velocity forcerange="-500 500" ctrlrange="-1.5 1.5" kv="600"/>
       </default>
     </default>
   </default>
@@ -82,7 +82,7 @@
     <velocity name="base_x_vel" class="dlv_base_dof" joint="base_x"/>
     <velocity name="base_y_vel" class="dlv_base_dof" joint="base_y"/>
     <velocity name="base_yaw_vel" class="dlv_base_dof" joint="base_yaw" kv="40"
-      ctrlrange="-1.5 1.5" forcerange="-100 100"/>
+      ctrlrange="-2.5 2.5" forcerange="-100 100"/>
   </actuator>
 
   <keyframe>
