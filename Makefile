@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed-stamp
 export OPENBLAS_NUM_THREADS := 1
 export MUJOCO_GL ?= egl
 
-.PHONY: demo test lint bench clean
+.PHONY: demo demo-bridge test lint bench clean
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -29,6 +29,16 @@ demo: $(STAMP)
 	@echo "  runs/demo-physics/   physics run folder (final_pose.json, states.npz, scene.mjb, ...)"
 	@echo "  runs/demo/, runs/demo-kinematic.mp4, runs/demo-plots/  kinematic a-bridge-3d build"
 	@echo "  runs/demo-partition.png  equal-mass partition of a-bridge-3d"
+
+# The whole a-bridge-3d physics build (240 parts, 4 + 4 robots) and its video: about
+# 15-20 minutes on 2 cores, so it is not part of `make demo`.
+demo-bridge: $(STAMP)
+	$(BIN)/trussim build a-bridge-3d --world physics --assemblers 4 --deliverers 4 \
+		--seed 0 --max-time 9000 --out runs/demo-bridge
+	$(BIN)/trussim render runs/demo-bridge --out runs/demo-bridge.mp4 --png runs/demo-bridge.png
+	@echo "outputs:"
+	@echo "  runs/demo-bridge.mp4, runs/demo-bridge.png  a-bridge-3d physics build video, last frame"
+	@echo "  runs/demo-bridge/    its run folder (final_pose.json, states.npz, scene.mjb, ...)"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

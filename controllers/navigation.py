@@ -137,28 +137,36 @@ def wrap(angle: float) -> float:
 
 def drive_command(pose: np.ndarray, waypoint: np.ndarray, final: bool, yaw_goal: float | None,
                   others: list[np.ndarray], params: DriveParams) -> np.ndarray:
-    """World-frame (vx, vy, yaw rate) toward the waypoint; slows down only at the final one."""
-    p = pose[:2]
-    delta = waypoint - p
-    dist = float(np.linalg.norm(delta))
+    """World-frame (vx, vy, yaw rate) toward the waypoint; slows down only at the final one.
+
+    Plain float arithmetic: it runs for every robot at 50 Hz, where numpy's per-call cost on
+    2-vectors would dominate.
+    """
+    px, py, heading = float(pose[0]), float(pose[1]), float(pose[2])
+    dx, dy = float(waypoint[0]) - px, float(waypoint[1]) - py
+    dist = math.hypot(dx, dy)
     # the last leg is a position loop; before it, full speed along the path
-    v = params.gain * delta if final else delta / max(dist, 1e-9) * params.max_speed
+    if final:
+        vx, vy = params.gain * dx, params.gain * dy
+    else:
+        scale = params.max_speed / max(dist, 1e-9)
+        vx, vy = dx * scale, dy * scale
     if final and dist < params.settle_radius:
         others = []  # at its goal a robot holds its place; the others go round it
-    if len(others) and params.give_way > 0:
-        away = p - np.asarray(others, dtype=float).reshape(-1, 2)
-        d = np.sqrt((away**2).sum(axis=1))
-        close = (d > 1e-6) & (d < params.give_way)
-        if close.any():
-            a, dc = away[close], d[close]
-            strength = params.push * (params.give_way - dc) / params.give_way
-            tangent = np.stack([a[:, 1], -a[:, 0]], axis=1)  # keep right to break symmetry
-            v = v + ((strength / dc)[:, None] * (a + 0.5 * tangent)).sum(axis=0)
-    speed = float(np.linalg.norm(v))
+    if params.give_way > 0:
+        for other in others:
+            ax, ay = px - float(other[0]), py - float(other[1])
+            dc = math.hypot(ax, ay)
+            if 1e-6 < dc < params.give_way:
+                strength = params.push * (params.give_way - dc) / params.give_way / dc
+                # push away, plus a little to the right to break symmetry
+                vx += strength * (ax + 0.5 * ay)
+                vy += strength * (ay - 0.5 * ax)
+    speed = math.hypot(vx, vy)
     if speed > params.max_speed:
-        v *= params.max_speed / speed
+        vx, vy = vx * params.max_speed / speed, vy * params.max_speed / speed
     if yaw_goal is None:
-        yaw_goal = math.atan2(delta[1], delta[0]) if dist > 0.3 else float(pose[2])
-    w = float(np.clip(params.yaw_gain * wrap(yaw_goal - float(pose[2])), -params.max_yaw_rate,
-                      params.max_yaw_rate))
-    return np.array([v[0], v[1], w])
+        yaw_goal = math.atan2(dy, dx) if dist > 0.3 else heading
+    w = min(max(params.yaw_gain * wrap(yaw_goal - heading), -params.max_yaw_rate),
+            params.max_yaw_rate)
+    return np.array([vx, vy, w])

@@ -79,11 +79,14 @@ GRASP_GATE = 0.01  # m
 PLACE_GATE = 0.005  # m
 PLACE_ANGLE_GATE = 3.0  # degrees
 SETTLE_TOL = 0.03  # rad or m between an arm's joints and their targets at rest
+ARM_SETTLE_TIMEOUT = 3.0  # s after its command arrived: an arm short of its targets is done
 ROBOT_CLEARANCE = 0.75  # m between the base centres of a working assembler and any other
 PARKED = 0.15  # m: a robot this close to its parking pose reports that pose as its position
 DELIVERER_LANE = 2.3  # m from the structure's footprint
 PLACE_TRIES = 12  # corrections of a reach before the assembler works from another place
-STAND_TRIES = 3  # places an assembler tries before the placement is a fault
+STAND_TRIES = 5  # places an assembler tries before the placement is a fault
+DOCK_RETRIES = 3  # docks into one dispenser before a deliverer asks for another part
+SHUN_TIME = 60.0  # s a part is left alone after a dock into its dispenser failed
 STUCK_TIME = 6.0  # s without 5 cm of progress before a base steps aside
 DEPOT_DEPTH = 0.5  # m from a depot wall's mid-plane to the outer edge of its resting parts
 DOCK_SEPARATION = 0.9  # m between the docks of two deliverers at the depot at once
@@ -281,6 +284,7 @@ class PhysicsWorld:
         proc: list[_Procedure | None] = [None] * len(robots)
         arm_goal = [self.arm_q(r) for r in A]
         arm_cmd = [self.arm_q(r) for r in A]
+        cmd_done_at: list[float | None] = [0.0] * na  # when each arm command reached its goal
         home_arm = [np.array(r.names.home_arm_qpos, dtype=float) for r in A]
         a_goal: list = [None] * na
         d_goal: list = [None] * nd
@@ -297,6 +301,8 @@ class PhysicsWorld:
         jam_rng = self.rng.spawn(1)[0]
         d_cmds_last: list[Command] = []
         face: list[float | None] = [None] * na  # a yaw an assembler turns to for a grasp
+        approach_skip = [0] * na  # places to pass over: the first ones were blocked
+        shunned: dict[int, float] = {}  # depot part -> until when deliverers leave it be
         carried_part = [-1] * nd
         hand_weld = [r.weld_id for r in A]
         cradle_weld = [r.weld_id for r in D]
@@ -320,6 +326,14 @@ class PhysicsWorld:
 
         def now() -> float:
             return float(d.time)
+
+        def ready(i: int) -> bool:
+            """Assembler i's arm has done its move: at its goal, or as near as it gets (held
+            by the floor, say) for ARM_SETTLE_TIMEOUT; the gates judge the result."""
+            if cmd_done_at[i] is None or np.abs(arm_cmd[i] - arm_goal[i]).max() >= 1e-9:
+                return False
+            return (_settled(arm_cmd[i], arm_goal[i], self.arm_q(A[i]))
+                    or now() - cmd_done_at[i] > ARM_SETTLE_TIMEOUT)
 
         def event(kind: str, **info) -> None:
             nonlocal last_progress
@@ -478,7 +492,9 @@ class PhysicsWorld:
                     continue
                 if c.action == "approach":
                     slot = int(c.target)
-                    set_nav(i, ("slot", slot), lambda i=i, slot=slot: approach_pose(i, slot))
+                    skip = approach_skip[i] % STAND_TRIES
+                    set_nav(i, ("slot", slot, skip),
+                            lambda i=i, slot=slot, skip=skip: approach_pose(i, slot, skip))
                 elif c.action == "place" and held_part[i] >= 0 and nav[i].done(bases[i]):
                     proc[i] = _Procedure("place", "reach", part=held_part[i],
                                          slot=int(c.target), started=t)
@@ -492,12 +508,20 @@ class PhysicsWorld:
                 if c.action == "pickup" and self.ledger.carried_type(j) is None:
                     busy_docks = [self._dispenser(q.part).dock[:2] for q in proc
                                   if q is not None and q.kind in ("pickup", "return")]
-                    part = self._next_part(c.target, reserved, busy_docks)
+                    part = self._next_part(c.target, reserved | {q for q, until in
+                                                                 shunned.items() if until > t},
+                                           busy_docks)
                     if part is not None:
                         reserved.add(part)
                         proc[k] = _Procedure("pickup", "staging", part=part, started=t)
                 elif c.action == "return" and carried_part[j] >= 0:
-                    proc[k] = _Procedure("return", "staging", part=carried_part[j], started=t)
+                    busy_docks = [self._dispenser(q.part).dock[:2] for q in proc
+                                  if q is not None and q.kind in ("pickup", "return")]
+                    dock = np.asarray(self._dispenser(carried_part[j]).dock[:2])
+                    if all(np.linalg.norm(dock - np.asarray(b)) > DOCK_SEPARATION
+                           for b in busy_docks):
+                        proc[k] = _Procedure("return", "staging", part=carried_part[j],
+                                             started=t)
                 elif c.action == "handover":
                     i = int(c.target)
                     ac = a_cmds[i]
@@ -520,7 +544,7 @@ class PhysicsWorld:
                             lambda j=j, i=i: meet_pose(j, i))
                 elif c.goal is not None:
                     g = np.asarray(c.goal, dtype=float)
-                    if np.allclose(g, self.depot_point):
+                    if abs(g[0] - self.depot_point[0]) + abs(g[1] - self.depot_point[1]) < 1e-9:
                         set_nav(k, ("depot",), depot_spot(j))
                     else:
                         # a target t is where the deliverer asks t's owner: it goes to the
@@ -567,6 +591,13 @@ class PhysicsWorld:
                             p.tries += 1  # blocked: back out to staging and come in again
                             p.stage = "staging"
                             nav[k] = _Nav()
+                            if p.kind == "pickup" and p.tries > DOCK_RETRIES:
+                                # this dispenser will not let it in: leave the part for a
+                                # while and ask the depot for another of the same type
+                                reserved.discard(p.part)
+                                shunned[p.part] = now() + SHUN_TIME
+                                proc[k] = None
+                                continue
                         if p.kind == "pickup":
                             gate = grasp_gate(Pose.of_site(d, D[j].holder_site_id),
                                               self.part_pose(p.part), GRASP_GATE)
@@ -618,7 +649,7 @@ class PhysicsWorld:
                         p.stage = "grasp"
                     elif p.stage == "grasp":
                         gate = grasp_gate(Pose.of_site(d, r.holder_site_id), pose, GRASP_GATE)
-                        if gate.ok and _settled(arm_cmd[i], arm_goal[i], self.arm_q(r)):
+                        if gate.ok and ready(i):
                             j = p.other
                             eq = self.welds.attach_current(d, r.holder_body_id,
                                                            self.part_body(p.part),
@@ -636,15 +667,14 @@ class PhysicsWorld:
                             deviations.append(deviation())
                             arm_goal[i] = home_arm[i]
                             p.stage = "retract"
-                        elif _settled(arm_cmd[i], arm_goal[i], self.arm_q(r)):
+                        elif ready(i):
                             p.tries += 1  # refine the reach from where the arm is now
                             sol = self.ik.solve(pose.pos, axis, q9, robot=i)
                             arm_goal[i] = sol.q_targets
                             if p.tries > 5:
                                 arm_goal[i] = home_arm[i]
                                 p.stage = "retract"
-                    elif p.stage == "retract" and _settled(arm_cmd[i], arm_goal[i],
-                                                           self.arm_q(r)):
+                    elif p.stage == "retract" and ready(i):
                         face[i] = None
                         proc[i] = None
                 elif p.kind == "place":
@@ -654,8 +684,7 @@ class PhysicsWorld:
                         p.target = designed.pos.copy()
                         arm_goal[i] = self._reach(i, p.target, designed, is_link, q9, p.part)
                         p.stage = "align"
-                    elif p.stage == "align" and _settled(arm_cmd[i], arm_goal[i],
-                                                         self.arm_q(r)):
+                    elif p.stage == "align" and ready(i):
                         now_pose = self.part_pose(p.part)
                         gate = self._gate(now_pose, designed, is_link)
                         if gate.ok:
@@ -674,6 +703,7 @@ class PhysicsWorld:
                                   position_error_mm=round(1e3 * gate.position_error, 4),
                                   angle_error_deg=round(gate.angle_error, 4))
                             a_placed[i] = p.slot
+                            approach_skip[i] = 0
                             a_held[i] = None
                             held_part[i] = -1
                             arm_goal[i] = home_arm[i]
@@ -699,15 +729,14 @@ class PhysicsWorld:
                                 arm_goal[i] = self._reach(i, p.target, designed, is_link, q9,
                                                           p.part)
                     elif p.stage == "restand":
-                        if _settled(arm_cmd[i], arm_goal[i], self.arm_q(r)):
+                        if ready(i):
                             skip = p.stands
                             set_nav(i, ("restand", p.slot, skip),
                                     lambda i=i, slot=p.slot, skip=skip: approach_pose(
                                         i, slot, skip))
                             if nav[i].done(bases[i]):
                                 p.stage = "reach"
-                    elif p.stage == "retract" and _settled(arm_cmd[i], arm_goal[i],
-                                                           self.arm_q(r)):
+                    elif p.stage == "retract" and ready(i):
                         hold[i] = self.base_pose(r)
                         proc[i] = None
 
@@ -716,11 +745,28 @@ class PhysicsWorld:
             # replans (robots that block each other break the tie; seeded, deterministic)
             for k in range(len(robots)):
                 n = nav[k]
-                holding = k < na and (n.key is None or n.key[0] == "hold" or proc[k] is not None)
+                restanding = (k < na and proc[k] is not None and proc[k].kind == "place"
+                              and proc[k].stage == "restand")
+                holding = k < na and (n.key is None or n.key[0] == "hold"
+                                      or (proc[k] is not None and not restanding))
                 if n.pose is None or n.done(bases[k]) or n.precise or holding:
                     stuck_since[k], stuck_at[k] = t, bases[k][:2].copy()
                     continue
                 if np.linalg.norm(bases[k][:2] - stuck_at[k]) > 0.05:
+                    stuck_since[k], stuck_at[k] = t, bases[k][:2].copy()
+                elif t - stuck_since[k] > STUCK_TIME and k < na and (
+                        restanding or n.key[0] == "slot"):
+                    # an assembler that cannot get to its place (another robot stands there)
+                    # works from the next one
+                    if restanding:
+                        proc[k].stands += 1
+                        if proc[k].stands >= STAND_TRIES:
+                            reason = (f"placement failed: assembler{k} could not get to any "
+                                      f"of {STAND_TRIES} places to work on "
+                                      f"{self.slot_keys[proc[k].slot]}")
+                    else:
+                        approach_skip[k] += 1
+                        nav[k] = _Nav()
                     stuck_since[k], stuck_at[k] = t, bases[k][:2].copy()
                 elif t - stuck_since[k] > STUCK_TIME:
                     angle = float(jam_rng.uniform(0.0, 2.0 * math.pi))
@@ -760,6 +806,10 @@ class PhysicsWorld:
             for i, r in enumerate(A):
                 step = np.array([LIFT_RATE] + [JOINT_RATE] * 5) * CONTROL_DT
                 arm_cmd[i] = arm_cmd[i] + np.clip(arm_goal[i] - arm_cmd[i], -step, step)
+                if np.abs(arm_cmd[i] - arm_goal[i]).max() >= 1e-9:
+                    cmd_done_at[i] = None
+                elif cmd_done_at[i] is None:
+                    cmd_done_at[i] = now()
                 for a_id, val in zip(r.actuator_ids[3:9], arm_cmd[i], strict=True):
                     d.ctrl[a_id] = val
             ctrl_log.append(d.ctrl.copy())

@@ -90,8 +90,10 @@ STAGING_DISTANCE = 0.7
 LINK_SPACING = 0.10
 HUB_SPACING = 0.13
 TYPE_GAP = 0.30
-SPINE_PITCH = 2.4
-"""Distance between spine mid-planes (m): 1.64 m between the dock lines of facing faces."""
+SPINE_PITCH = 4.0
+"""Distance between spine mid-planes (m): 3.24 m between the dock lines of facing faces, so
+two deliverers staged in front of facing faces leave a 1.2 m lane between them (at 2.4 m
+they blocked each other and anyone passing, and the depot jammed)."""
 FRONT_GAP = 4.0
 """Distance from the structure's smallest y to the first face's dock line (m)."""
 MAX_FACE_LENGTH = 8.0
