@@ -30,6 +30,9 @@ from trussim.errors import ConfigError
 from trussim.models.density import Density
 
 POLICIES = ("local-max", "probabilistic")
+MEET_TOLERANCE = 0.3
+"""m: a deliverer that arrived where it was sent to meet an assembler is there even if the
+assembler's reported position has moved this little since."""
 
 
 class DelivererAgent:
@@ -167,9 +170,9 @@ class DelivererAgent:
         if self.state is DelivererState.TO_ASSEMBLY:
             b = heard.get(self.chosen)
             if b is None or (b.state is AssemblerState.WAITING
-                             and obs.carrying not in b.can_accept
-                             and reached(obs, b.position)):
-                # gone out of range, or cannot take it now: next candidate by demand
+                             and obs.carrying not in b.can_accept):
+                # gone out of range, or ready but unable to place this type now (its
+                # broadcast says so, wherever the deliverer is): next candidate by demand
                 messages.append((self.chosen, Promise(self.id, obs.carrying, cancel=True)))
                 nxt = self.pick(obs.carrying, self.candidates, heard,
                                 exclude=frozenset({self.chosen}))
@@ -182,7 +185,7 @@ class DelivererAgent:
             if self.state is DelivererState.TO_ASSEMBLY:
                 if b.state is AssemblerState.WAITING:
                     goal, action, target = b.position, "approach", b.id
-                    if reached(obs, b.position) and obs.carrying in b.can_accept:
+                    if reached(obs, b.position, MEET_TOLERANCE) and obs.carrying in b.can_accept:
                         action = "handover"
                 else:
                     goal = obs.position  # hold here until it is ready

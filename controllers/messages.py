@@ -97,10 +97,15 @@ class DelivererObservation:
     heard: tuple[AssemblerBroadcast, ...]  # assemblers within range
 
 
-def reached(obs: AssemblerObservation | DelivererObservation, goal: np.ndarray) -> bool:
-    """True when the world reports arrival at this very goal (not at an older one)."""
-    return bool(obs.arrived and obs.goal is not None
-                and np.array_equal(np.asarray(obs.goal), np.asarray(goal)))
+def reached(obs: AssemblerObservation | DelivererObservation, goal: np.ndarray,
+            tol: float = 0.0) -> bool:
+    """True when the world reports arrival at this very goal (not at an older one), or at
+    one within ``tol`` of it (a robot's position as its neighbours hear it jitters)."""
+    if not obs.arrived or obs.goal is None:
+        return False
+    if tol == 0.0:
+        return bool(np.array_equal(np.asarray(obs.goal), np.asarray(goal)))
+    return bool(np.linalg.norm(np.asarray(obs.goal) - np.asarray(goal)) <= tol)
 
 
 @dataclass(frozen=True)
