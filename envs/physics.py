@@ -156,6 +156,7 @@ class _Procedure:
     target: np.ndarray | None = None  # IK target of the grasp site
     tries: int = 0
     stands: int = 0  # places an assembler has already worked from, for this placement
+    blocked: int = 0  # ... of which it could not get to (another robot stood there)
 
 
 @dataclass
@@ -710,8 +711,8 @@ class PhysicsWorld:
                             p.stage = "retract"
                         else:
                             p.tries += 1
-                            if p.tries > PLACE_TRIES * (1 + p.stands):
-                                if p.stands + 1 >= STAND_TRIES:
+                            if p.tries > PLACE_TRIES * (1 + p.stands - p.blocked):
+                                if p.stands - p.blocked + 1 >= STAND_TRIES:
                                     reason = (f"placement failed: assembler{i} could not "
                                               f"bring {self.slot_keys[p.slot]} within the "
                                               f"gate ({1e3 * gate.position_error:.1f} mm, "
@@ -730,7 +731,7 @@ class PhysicsWorld:
                                                           p.part)
                     elif p.stage == "restand":
                         if ready(i):
-                            skip = p.stands
+                            skip = p.stands % STAND_TRIES
                             set_nav(i, ("restand", p.slot, skip),
                                     lambda i=i, slot=p.slot, skip=skip: approach_pose(
                                         i, slot, skip))
@@ -759,11 +760,10 @@ class PhysicsWorld:
                     # an assembler that cannot get to its place (another robot stands there)
                     # works from the next one
                     if restanding:
+                        # round the places again if need be: robots in the way move on, and
+                        # a placement that never gets done ends as a stall
                         proc[k].stands += 1
-                        if proc[k].stands >= STAND_TRIES:
-                            reason = (f"placement failed: assembler{k} could not get to any "
-                                      f"of {STAND_TRIES} places to work on "
-                                      f"{self.slot_keys[proc[k].slot]}")
+                        proc[k].blocked += 1
                     else:
                         approach_skip[k] += 1
                         nav[k] = _Nav()
