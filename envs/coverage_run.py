@@ -69,6 +69,8 @@ def initial_deployment(site: Site, depot: np.ndarray, n: int, rng: np.random.Gen
     """n robots in rows along the front (low-y) edge of Q, centred on the depot's x.
 
     Rows fill outward from the depot; when a row would leave Q the next row starts behind it.
+    A depot beside Q (off its x range) puts the row at Q's nearest end, still spaced: clipping
+    every robot onto the boundary would stack them, and robots that hold no mass do not move.
     """
     depot = np.asarray(depot, dtype=float)
     width = float(site.upper[0] - site.lower[0])
@@ -77,7 +79,9 @@ def initial_deployment(site: Site, depot: np.ndarray, n: int, rng: np.random.Gen
     for i in range(n):
         row, k = divmod(i, per_row)
         count = min(per_row, n - row * per_row)
-        x = depot[0] + (k - 0.5 * (count - 1)) * spacing
+        half = 0.5 * (count - 1) * spacing + jitter
+        centre = float(np.clip(depot[0], site.lower[0] + half, site.upper[0] - half))
+        x = centre + (k - 0.5 * (count - 1)) * spacing
         y = depot[1] + (row + 1) * spacing
         p = depot.copy()
         p[0], p[1] = x, y

@@ -38,8 +38,11 @@ Weld scheme (all ``active="false"``, stiff: solref 0.004 1, solimp 0.9999 0.9999
 
 Measured on a-bridge-3d with every part at its designed pose (4 + 4 robots, 2 s): every part
 welded to the world holds to 0.001 mm and sleeps (about 6k steps/s); part-to-part welds must
-close the loops (each link welded to both hubs, grounded hubs to the world: 360 welds, 0.04 mm,
-about 1.5k steps/s); a spanning tree of part-to-part welds alone collapses (metres).
+close the loops (each link welded to both hubs, grounded hubs to the world: 360 welds, about
+2.3k steps/s asleep, most of it MuJoCo's ``mj_wakeEquality`` walking the sleeping structure's
+cycle for every weld). Placed one by one in a real build's order, the half-built bridge leaned
+53 mm with the compiler's ``body_invweight0`` and holds to 0.05 mm with
+:func:`stiffen_part_welds`.
 
 Compile-time targets (world or a part) are placeholders: read obj ids from the model.
 """

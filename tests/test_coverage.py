@@ -148,6 +148,23 @@ def test_deployment_starts_beside_the_depot():
     assert np.all(start[:, 1] < density.site.lower[1] + 1.0)  # a row at the front of Q
 
 
+def test_deployment_beside_q_stays_spaced_and_partitions():
+    """A depot off Q's x range (the physics site's, 3.4 m west of a-bridge-3d): the row moves
+    to Q's nearest end instead of stacking on its boundary, and coverage then balances every
+    seed (stacked robots held no mass, reported themselves stuck and stopped after 14 steps
+    with a spread of 1.8)."""
+    density = target_density(load_structure("a-bridge-3d"))
+    depot = np.array([density.site.lower[0] - 2.7, density.site.lower[1]])
+    ctrl = EqualMassCoverage(density, 4)
+    for seed in range(6):
+        start = initial_deployment(density.site, depot, 4, np.random.default_rng(seed))
+        gaps = np.linalg.norm(start[:, None] - start[None], axis=2)[np.triu_indices(4, 1)]
+        assert gaps.min() > 0.5 - 2 * 0.1 - 1e-9
+        assert start[:, 0].min() < density.site.lower[0] + 0.5  # at the depot's end of Q
+        run = run_coverage(ctrl, start, comm_range=10.0)
+        assert relative_spread(run.final_masses) <= 0.05, seed
+
+
 def test_controllers_import_neither_envs_nor_mujoco():
     for path in sorted((ROOT / "controllers").glob("*.py")):
         if path.name == "ik.py":  # the mink adapter is the one exception
