@@ -395,16 +395,20 @@ class PhysicsWorld:
             out = out / np.linalg.norm(out) if np.linalg.norm(out) > 1e-6 else np.array([0, -1.0])
             taken = [nav[na + o].pose[:2] for o in range(nd)
                      if o != j and nav[na + o].pose is not None]
-            for angle in MEET_ANGLES:
-                c, s_ = math.cos(angle), math.sin(angle)
-                direction = np.array([c * out[0] - s_ * out[1], s_ * out[0] + c * out[1]])
-                p = a + HANDOVER_OFFSET * direction
-                inside = any(box.contains(p) for box in self.obstacles)
-                if not inside and all(np.linalg.norm(p - q) > ROBOT_CLEARANCE for q in taken):
-                    break
-            else:  # all taken: queue further out
-                p = a + (HANDOVER_OFFSET + ROBOT_CLEARANCE) * out
-            return np.array([p[0], p[1], 0.0])  # cradle (link axis) along x
+            # the fan at arm's reach first, then rings further out: a queue in which every
+            # deliverer has a place of its own (sharing one, they pushed each other about
+            # and none ever arrived)
+            for ring in range(5):
+                for angle in MEET_ANGLES:
+                    c, s_ = math.cos(angle), math.sin(angle)
+                    direction = np.array([c * out[0] - s_ * out[1], s_ * out[0] + c * out[1]])
+                    p = a + (HANDOVER_OFFSET + ring * ROBOT_CLEARANCE) * direction
+                    inside = any(box.contains(p) for box in self.obstacles)
+                    if not inside and all(np.linalg.norm(p - q) > ROBOT_CLEARANCE
+                                          for q in taken):
+                        return np.array([p[0], p[1], 0.0])  # cradle (link axis) along x
+            p = a + (HANDOVER_OFFSET + ROBOT_CLEARANCE) * out
+            return np.array([p[0], p[1], 0.0])
 
         def outside(p: np.ndarray) -> np.ndarray:
             q = np.asarray(p, dtype=float)[:2]
