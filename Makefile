@@ -31,7 +31,7 @@ demo: $(STAMP)
 	@echo "  runs/demo-partition.png  equal-mass partition of a-bridge-3d"
 
 # The whole a-bridge-3d physics build (240 parts, 4 + 4 robots) and its video: about
-# 15-20 minutes on 2 cores, so it is not part of `make demo`.
+# 14 minutes on 2 cores, so it is not part of `make demo`.
 demo-bridge: $(STAMP)
 	$(BIN)/trussim build a-bridge-3d --world physics --assemblers 4 --deliverers 4 \
 		--seed 0 --max-time 9000 --out runs/demo-bridge
