@@ -228,6 +228,20 @@ class WeldPool:
         data.eq_active[i] = 1
         return i
 
+    def restore(self, data: mujoco.MjData, eq_id: int, body1: int, body2: int,
+                row: Sequence[float]) -> int:
+        """Re-make a logged weld exactly: its ``eq_data`` row as it was (a replay; normalising
+        the quaternion again could change its last bit, and a long run then drifts apart)."""
+        i = self._check(eq_id)
+        m = self.model
+        m.eq_obj1id[i] = body1
+        m.eq_obj2id[i] = body2
+        m.eq_data[i] = row
+        wake_body(m, data, body1)
+        wake_body(m, data, body2)
+        data.eq_active[i] = 1
+        return i
+
     def attach_current(
         self,
         data: mujoco.MjData,

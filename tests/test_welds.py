@@ -364,3 +364,19 @@ def test_pool_refuses_what_it_does_not_own(chain_scene):
         WeldPool(model, [model.neq])
     pool.release_all(data)
     assert pool.free_ids(data) == scene.welds.spares[:1]
+
+
+def test_restore_remakes_a_logged_weld_bit_for_bit(chain_scene):
+    """A replay re-makes welds from the logged eq_data rows exactly, where attach_designed
+    would normalise the quaternion again (a last-bit change that a long run amplifies)."""
+    model, data = fresh(chain_scene)
+    pool = WeldPool(model, chain_scene.welds.all)
+    link = chain_scene.parts["edge:0-1"].body_id
+    quat = np.array([0.5, 0.5, 0.5, 0.5 + 3e-16])
+    eq = pool.attach_designed(data, 0, link, [0.1, 0.2, 0.3], quat)
+    row = model.eq_data[eq].copy()
+    row[6:10] = quat  # a row as a log might hold it, not normalised by this process
+    pool.release(data, eq)
+    assert pool.restore(data, eq, 0, link, row) == eq
+    assert data.eq_active[eq] and model.eq_obj2id[eq] == link
+    np.testing.assert_array_equal(model.eq_data[eq], row)

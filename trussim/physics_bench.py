@@ -32,7 +32,7 @@ def replay(world: PhysicsWorld, states: dict) -> tuple[float, int, float]:
             elif kind == "solidify":
                 m.geom_conaffinity[int(eq)] = BIT_GROUND | BIT_ROBOT
             else:
-                pool.attach_designed(d, int(b1), int(b2), row[3:6], row[6:10], eq_id=int(eq))
+                pool.restore(d, int(eq), int(b1), int(b2), row)
             k += 1
         d.ctrl[:] = ctrl[tick]
         for _ in range(PHYSICS_SUBSTEPS):
