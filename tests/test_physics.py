@@ -146,3 +146,19 @@ def test_max_time_ends_the_run_with_a_complete_folder(tmp_path):
     assert not s["completed"] and s["reason"].startswith("max-time")
     assert (out / "states.npz").is_file() and (out / "final_pose.json").is_file()
     assert math.isfinite(s["simulated_time"])
+
+
+@pytest.mark.slow
+def test_a_bridge_3d_keeps_its_shape_while_it_grows(tmp_path):
+    """The first 500 s of the 4 + 4 a-bridge-3d build (about 25 of 240 parts, a minute and a
+    half): no fault and no stall, and the half-built truss stands where it was designed to
+    the hundredth of a millimetre (with the compiler's weld softness it leaned centimetres and
+    then blew up; the whole build, ~13 min, is `make demo-bridge`)."""
+    import trussim
+
+    s = trussim.build("a-bridge-3d", world="physics", assemblers=4, deliverers=4, seed=0,
+                      max_time=500.0, out=tmp_path / "run")
+    assert s["reason"].startswith("max-time"), s["reason"]
+    assert s["parts_placed"] >= 20 and s["parts_lost"] == 0
+    assert s["max_position_error_mm"] <= 0.1 and s["max_angle_error_deg"] <= 0.1
+    assert s["max_placement_gate_error_mm"] <= 5.0
