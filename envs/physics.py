@@ -602,7 +602,9 @@ class PhysicsWorld:
                                 reserved.discard(p.part)
                                 shunned[p.part] = now() + SHUN_TIME
                                 proc[k] = None
-                                continue
+                            # nothing more this tick: the cleared navigation would read as
+                            # "arrived", and a return would let go of its part where it is
+                            continue
                         if p.kind == "pickup":
                             gate = grasp_gate(Pose.of_site(d, D[j].holder_site_id),
                                               self.part_pose(p.part), GRASP_GATE)
@@ -623,7 +625,10 @@ class PhysicsWorld:
                             weld("release", cradle_weld[j])
                             self.ledger.restock(j)
                             carried_part[j] = -1
-                            event("return", robot=f"deliverer{j}", part=p.part)
+                            back = np.linalg.norm(self.part_pose(p.part).pos[:2]
+                                                  - np.asarray(disp.rest.pos[:2]))
+                            event("return", robot=f"deliverer{j}", part=p.part,
+                                  offset_mm=round(1e3 * float(back), 3))
                             p.stage = "back"
                     elif p.stage == "back":
                         set_nav(k, ("back", p.part, p.kind), staging)

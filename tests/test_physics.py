@@ -85,6 +85,8 @@ def test_events_respect_the_gates(build):
         if e["event"] == "placed":
             assert e["position_error_mm"] <= 1e3 * PLACE_GATE, e
             assert e["angle_error_deg"] <= PLACE_ANGLE_GATE, e
+        if e["event"] == "return":  # let go at its own dispenser, not wherever it was
+            assert e["offset_mm"] <= 1e3 * GRASP_GATE, e
     assert sorted(e["slot"] for e in events if e["event"] == "placed") == sorted(
         json.loads((out / "final_pose.json").read_text()))
 
@@ -162,3 +164,5 @@ def test_a_bridge_3d_keeps_its_shape_while_it_grows(tmp_path):
     assert s["parts_placed"] >= 20 and s["parts_lost"] == 0
     assert s["max_position_error_mm"] <= 0.1 and s["max_angle_error_deg"] <= 0.1
     assert s["max_placement_gate_error_mm"] <= 5.0
+    events = [json.loads(x) for x in (tmp_path / "run" / "events.jsonl").read_text().splitlines()]
+    assert all(e["offset_mm"] <= 1e3 * GRASP_GATE for e in events if e["event"] == "return")
