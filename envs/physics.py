@@ -511,8 +511,7 @@ class PhysicsWorld:
                 if proc[k] is not None:
                     continue
                 if c.action == "pickup" and self.ledger.carried_type(j) is None:
-                    busy_docks = [self._dispenser(q.part).dock[:2] for q in proc
-                                  if q is not None and q.kind in ("pickup", "return")]
+                    busy_docks = self._busy_docks(proc)
                     part = self._next_part(c.target, reserved | {q for q, until in
                                                                  shunned.items() if until > t},
                                            busy_docks)
@@ -520,11 +519,7 @@ class PhysicsWorld:
                         reserved.add(part)
                         proc[k] = _Procedure("pickup", "staging", part=part, started=t)
                 elif c.action == "return" and carried_part[j] >= 0:
-                    busy_docks = [self._dispenser(q.part).dock[:2] for q in proc
-                                  if q is not None and q.kind in ("pickup", "return")]
-                    dock = np.asarray(self._dispenser(carried_part[j]).dock[:2])
-                    if all(np.linalg.norm(dock - np.asarray(b)) > DOCK_SEPARATION
-                           for b in busy_docks):
+                    if self._dock_clear(carried_part[j], self._busy_docks(proc)):
                         proc[k] = _Procedure("return", "staging", part=carried_part[j],
                                              started=t)
                 elif c.action == "handover":
@@ -973,10 +968,19 @@ class PhysicsWorld:
         for part in np.flatnonzero((self.ledger.status == DEPOT) & (self.ledger.part_type == k)):
             if int(part) in reserved:
                 continue
-            dock = np.asarray(self._dispenser(int(part)).dock[:2])
-            if all(np.linalg.norm(dock - np.asarray(b)) > DOCK_SEPARATION for b in busy_docks):
+            if self._dock_clear(int(part), busy_docks):
                 return int(part)
         return None
+
+    def _busy_docks(self, procedures) -> list:
+        """Docks of the dispensers deliverers are docking at now (picking up or returning)."""
+        return [self._dispenser(q.part).dock[:2] for q in procedures
+                if q is not None and q.kind in ("pickup", "return")]
+
+    def _dock_clear(self, part: int, busy_docks: list) -> bool:
+        """Two bases cannot dock at dispensers closer than their diameter."""
+        dock = np.asarray(self._dispenser(part).dock[:2])
+        return all(np.linalg.norm(dock - np.asarray(b)) > DOCK_SEPARATION for b in busy_docks)
 
     def _dispenser(self, part: int):
         return self.scene.depot.for_slot(self.slot_keys[part])
