@@ -1,7 +1,7 @@
 """The physics world: mobile manipulators build the structure in MuJoCo.
 
 The same assembler and deliverer agents as the kinematic world decide, from the same
-Observations, at the control rate (50 Hz, 10 physics steps of 2 ms). This module is the
+Observations, at the control rate (50 Hz, 5 physics steps of 4 ms). This module is the
 robots' bodies: it turns each Command into motion (bases driven by velocity actuators along a
 path around the structure and the depot, arms moved through mink IK, rate-limited), and
 carries out the physical side of each action. Parts move only through physics: they rest in
@@ -54,13 +54,14 @@ from trussim.models.robots import (
     BIT_PARTS,
     BIT_ROBOT,
     DELIVERER,
+    TIMESTEP,
 )
 from trussim.models.scene import Scene, build_scene
 from trussim.models.truss import Truss
 
 CONTROL_DT = 0.02  # s: skills (bases, arms, gates) run at 50 Hz ...
 DECIDE_EVERY = 5  # ... and the agents decide every 5th tick (10 Hz)
-PHYSICS_SUBSTEPS = 10  # of 2 ms each
+PHYSICS_SUBSTEPS = round(CONTROL_DT / TIMESTEP)  # physics steps per control tick
 ARRIVE_TOL = 0.03  # m, base at its navigation goal
 ARRIVE_YAW_TOL = math.radians(4.0)
 DOCK_TOL = 0.006  # m: staging and dock poses at the depot are reached this precisely
@@ -825,12 +826,10 @@ class PhysicsWorld:
                     max_ee_speed = max(max_ee_speed, moving / (record_every * CONTROL_DT))
                 prev_parts = parts_xyz
                 rows.append(self._row(assemblers, deliverers, centres, H))
-            for _ in range(PHYSICS_SUBSTEPS):
-                np.copyto(last_good[0], d.qpos)
-                last_good[1] = d.time
-                mujoco.mj_step(m, d)
-                if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
-                    break  # MuJoCo has reset the state: keep the one before the fault
+            # the state before the tick is kept: after a bad acceleration MuJoCo resets it
+            np.copyto(last_good[0], d.qpos)
+            last_good[1] = d.time
+            mujoco.mj_step(m, d, nstep=PHYSICS_SUBSTEPS)
             tick += 1
             if self.debug is not None and tick % self.debug_every == 0:
                 self.debug(locals())

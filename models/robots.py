@@ -54,7 +54,9 @@ ARM_CONTYPE, ARM_CONAFFINITY = BIT_ARM, BIT_GROUND | BIT_PARTS
 GROUND_CONTYPE, GROUND_CONAFFINITY = BIT_GROUND, BIT_ROBOT | BIT_PARTS | BIT_ARM
 PART_CONTYPE, PART_CONAFFINITY = BIT_PARTS, BIT_ROBOT | BIT_GROUND | BIT_ARM
 
-TIMESTEP = 0.002
+TIMESTEP = 0.004
+"""Physics step (s): every actuator keeps omega * dt <= 0.55 (armature on every arm joint), so 4 ms
+is stable; it halves the cost of a simulated second against 2 ms."""
 BASE_RADIUS = 0.3
 """Chassis radius of both robots (m); a base keeps this clearance from obstacles."""
 

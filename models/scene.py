@@ -7,7 +7,7 @@ cameras ``overview`` (whole site) and ``top`` (straight down), the depot of
 and the ``home`` keyframe. Every element is named. Nothing here runs a controller.
 
 The floor plane is in a static body ``ground``; the depot's geoms belong to the world body.
-Physics options: dt 2 ms, Newton solver, implicitfast, body sleeping on. Parts and the depot
+Physics options: dt 4 ms, Newton solver, implicitfast, body sleeping on. Parts and the depot
 may sleep (parts settle asleep in the depot within about a second); robot trees are set to
 ``sleep="never"`` (they carry actuators and would never sleep anyway).
 
@@ -25,7 +25,7 @@ each other: welded links and hubs meet at the hub surface and are held by welds,
 passing each other in the air do not jam. OR ``BIT_PARTS`` into a part's
 ``geom_conaffinity`` to let it touch other parts.
 
-Weld scheme (all ``active="false"``, stiff: solref 0.004 1, solimp 0.9999 0.9999; generic:
+Weld scheme (all ``active="false"``, stiff: solref 0.008 1, solimp 0.9999 0.9999; generic:
 ``eq_obj1id``, ``eq_obj2id`` and ``eq_data`` are repointed at runtime by
 :class:`trussim.envs.welds.WeldPool`):
 
@@ -86,7 +86,7 @@ from trussim.models.robots import (
 )
 from trussim.models.truss import Truss
 
-WELD_SOLREF = (0.004, 1.0)
+WELD_SOLREF = (0.008, 1.0)  # the stiffest MuJoCo allows at dt 4 ms (2 * timestep)
 WELD_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 """Impedance 0.9999 throughout: with 0.99 0.999 0.001 a 0.5 m horizontal link cantilevered
 from a world-welded hub sags 1.6 mm (3.1 mm at 45 degrees, 2 mm in the loop-welded bridge);

@@ -25,6 +25,7 @@ from trussim.models.robots import (
     GROUND_CONTYPE,
     PART_CONAFFINITY,
     PART_CONTYPE,
+    TIMESTEP,
     robots_only_model,
 )
 from trussim.models.scene import (
@@ -125,7 +126,7 @@ def test_every_element_is_named_and_names_are_unique(scene):
 
 def test_physics_options_and_sleep_policies(scene):
     model = scene.model
-    assert model.opt.timestep == 0.002
+    assert model.opt.timestep == TIMESTEP
     assert model.opt.solver == mujoco.mjtSolver.mjSOL_NEWTON
     assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     assert model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP

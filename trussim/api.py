@@ -135,7 +135,8 @@ def _write_run(out, truss: Truss, world: str, seed: int, config, summary: dict, 
 def _build_physics(truss: Truss, *, assemblers: int, deliverers: int, comm_range: float,
                    policy: str, order: str, seed: int, max_time: float,
                    out: str | os.PathLike | None, progress) -> dict:
-    from trussim.envs.physics import PhysicsConfig, PhysicsWorld
+    from trussim.envs.physics import CONTROL_DT, PhysicsConfig, PhysicsWorld
+    from trussim.models.robots import TIMESTEP
 
     config = PhysicsConfig(assemblers=assemblers, deliverers=deliverers, policy=policy,
                            order=order, comm_range=comm_range, max_time=float(max_time))
@@ -152,8 +153,8 @@ def _build_physics(truss: Truss, *, assemblers: int, deliverers: int, comm_range
             result.scene.save(folder / "scene.mjb")
 
         _write_run(out, truss, "physics", seed, config, summary, result,
-                   extra={"states_rate_hz": config.record_rate, "control_rate_hz": 50.0,
-                          "physics_dt": 0.002}, more=physics_files)
+                   extra={"states_rate_hz": config.record_rate, "control_rate_hz": 1.0 / CONTROL_DT,
+                          "physics_dt": TIMESTEP}, more=physics_files)
     if progress is not None:
         progress(1.0)
     return summary

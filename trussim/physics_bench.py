@@ -10,7 +10,13 @@ import mujoco
 import numpy as np
 
 from trussim.envs.physics import PHYSICS_SUBSTEPS, PhysicsConfig, PhysicsWorld
-from trussim.models.robots import BIT_GROUND, BIT_ROBOT, add_home_key, robots_only_spec
+from trussim.models.robots import (
+    BIT_GROUND,
+    BIT_ROBOT,
+    TIMESTEP,
+    add_home_key,
+    robots_only_spec,
+)
 from trussim.models.truss import load_structure
 
 
@@ -35,8 +41,7 @@ def replay(world: PhysicsWorld, states: dict) -> tuple[float, int, float]:
                 pool.restore(d, int(eq), int(b1), int(b2), row)
             k += 1
         d.ctrl[:] = ctrl[tick]
-        for _ in range(PHYSICS_SUBSTEPS):
-            mujoco.mj_step(m, d)
+        mujoco.mj_step(m, d, nstep=PHYSICS_SUBSTEPS)
     wall = time.perf_counter() - t0
     diff = float(np.abs(d.qpos - world.data.qpos).max())
     return wall, len(ctrl) * PHYSICS_SUBSTEPS, diff
@@ -69,7 +74,7 @@ def run(structure: str, assemblers: int, deliverers: int, max_time: float, out=p
         f"{result.summary['simulated_time']:.0f} s simulated, "
         f"{result.summary['parts_placed']}/{result.summary['parts_required']} parts placed")
     out(f"  full loop (physics + agents + IK)   {full:9.0f} steps/s  "
-        f"({full * 0.002:.1f}x real time)")
+        f"({full * TIMESTEP:.1f}x real time)")
     out(f"  bare physics (replayed from logs)   {bare:9.0f} steps/s  full/bare = "
         f"{full / bare:.2f}   (replay max |qpos| difference {diff:.2e})")
     out(f"  robots alone                        {alone:9.0f} steps/s  bare/alone = "

@@ -2,7 +2,7 @@
 <mujoco model="assembler scene">
   <include file="assembler.xml"/>
 
-  <option timestep="0.002" integrator="implicitfast"/>
+  <option timestep="0.004" integrator="implicitfast"/>
 
   <statistic center="0.4 0 0.8" extent="2.2"/>
 

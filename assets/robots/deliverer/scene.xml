@@ -2,7 +2,7 @@
 <mujoco model="deliverer scene">
   <include file="deliverer.xml"/>
 
-  <option timestep="0.002" integrator="implicitfast"/>
+  <option timestep="0.004" integrator="implicitfast"/>
 
   <statistic center="0 0 0.4" extent="1.5"/>
 
