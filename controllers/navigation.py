@@ -136,8 +136,12 @@ def wrap(angle: float) -> float:
 
 
 def drive_command(pose: np.ndarray, waypoint: np.ndarray, final: bool, yaw_goal: float | None,
-                  others: list[np.ndarray], params: DriveParams) -> np.ndarray:
+                  others: list[np.ndarray], params: DriveParams, keep_out: Box | None = None
+                  ) -> np.ndarray:
     """World-frame (vx, vy, yaw rate) toward the waypoint; slows down only at the final one.
+
+    Nearby robots push it aside (give way), except inside `keep_out` (the band around a
+    structure where assemblers work: a push there shoves a base into the structure).
 
     Plain float arithmetic: it runs for every robot at 50 Hz, where numpy's per-call cost on
     2-vectors would dominate.
@@ -151,7 +155,8 @@ def drive_command(pose: np.ndarray, waypoint: np.ndarray, final: bool, yaw_goal:
     else:
         scale = params.max_speed / max(dist, 1e-9)
         vx, vy = dx * scale, dy * scale
-    if final and dist < params.settle_radius:
+    if (final and dist < params.settle_radius) or (
+            keep_out is not None and keep_out.contains(pose)):
         others = []  # at its goal a robot holds its place; the others go round it
     if params.give_way > 0:
         for other in others:

@@ -67,9 +67,17 @@ ARRIVE_YAW_TOL = math.radians(4.0)
 DOCK_TOL = 0.006  # m: staging and dock poses at the depot are reached this precisely
 DOCK_YAW_TOL = math.radians(0.7)
 DOCK_SPEED = 0.3  # m/s at the depot
+POSITION_GAIN = 4.0  # 1/s: a base's position loop on its last leg (a 3 cm stop in 0.8 s)
+YAW_GAIN = 5.0  # 1/s
+STAGING_PASS = 0.25  # m: a deliverer passes by its staging pose this close, then lines up ...
+LINE_UP_TOL = 0.02  # m ... to this, and to LINE_UP_YAW_TOL, before it docks precisely
+LINE_UP_YAW_TOL = math.radians(2.0)
+BACKED_OUT = 0.5  # m out of a dock: the deliverer is clear of the depot and goes on
+POINT_TOL = 0.25  # m: a deliverer at a sampled target t asks there; no need to stop on it
+DEPOT_REACH = 1.5  # m around the depot's walls: a deliverer here is at the depot
 DRIVE_MARGIN = 0.9  # of a base's top speed and yaw rate that navigation uses
-JOINT_RATE = 1.0  # rad/s, arm joint targets move at most this fast
-LIFT_RATE = 0.3  # m/s
+JOINT_RATE = 1.5  # rad/s, arm joint targets move at most this fast
+LIFT_RATE = 0.4  # m/s
 #: A bound on any end effector or carrier speed: the fastest base at its top speed, turning
 #: at the highest yaw rate with the part 1.5 m from its axis, plus the lift and five arm joints
 #: at their rates with the hand at most 1.2 m from each axis. Trace tests use it.
@@ -79,11 +87,16 @@ TOP_PART_SPEED = (max(DELIVERER.max_base_speed, ASSEMBLER.max_base_speed)
 GRASP_GATE = 0.01  # m
 PLACE_GATE = 0.005  # m
 PLACE_ANGLE_GATE = 3.0  # degrees
+SETTLE_DELAY = 1.0  # s after the last placement (its weld draws it the last mm to its
+#                     design) before the structure's settle movement is measured
 SETTLE_TOL = 0.03  # rad or m between an arm's joints and their targets at rest
 ARM_SETTLE_TIMEOUT = 3.0  # s after its command arrived: an arm short of its targets is done
 ROBOT_CLEARANCE = 0.75  # m between the base centres of a working assembler and any other
 PARKED = 0.15  # m: a robot this close to its parking pose reports that pose as its position
+PARKED_RANGE = 4.0  # m: assemblers nearer than this are obstacles for a path being planned
 DELIVERER_LANE = 2.3  # m from the structure's footprint
+CORRECTION_IK_ITERS = 40  # per IK attempt for a correction of a few mm from a warm start
+SCREEN_IK_ITERS = 60  # per IK attempt when screening a place to stand for reach
 PLACE_TRIES = 12  # corrections of a reach before the assembler works from another place
 STAND_TRIES = 5  # places an assembler tries before the placement is a fault
 DOCK_RETRIES = 3  # docks into one dispenser before a deliverer asks for another part
@@ -134,11 +147,15 @@ class _Nav:
     pose: np.ndarray | None = None  # (x, y, yaw or nan)
     path: list = field(default_factory=list)
     precise: bool = False  # dock-style final approach: slow, tight
+    tol: float | None = None  # arrival tolerances other than the defaults of its kind
+    yaw_tol: float | None = None
 
     def done(self, base: np.ndarray) -> bool:
         if self.pose is None:
             return True
         tol, yaw_tol = (DOCK_TOL, DOCK_YAW_TOL) if self.precise else (ARRIVE_TOL, ARRIVE_YAW_TOL)
+        tol = tol if self.tol is None else self.tol
+        yaw_tol = yaw_tol if self.yaw_tol is None else self.yaw_tol
         if math.hypot(base[0] - self.pose[0], base[1] - self.pose[1]) > tol:
             return False
         return math.isnan(self.pose[2]) or abs(wrap(base[2] - self.pose[2])) < yaw_tol
@@ -192,7 +209,9 @@ class PhysicsWorld:
         self.welds = WeldPool(self.model, self.scene.welds.all)
         self.ledger = PartLedger(truss, self.types)
         self.slot_keys = [s.key for s in truss.slots]
-        self.ik = ArmIK(config.assemblers)
+        #: one IK per assembler: each solve is a QP over one robot's joints (a shared model of
+        #: all assemblers solved one robot at a time costs about 3x more)
+        self.ik = tuple(ArmIK(1) for _ in range(config.assemblers))
         lo = truss.nodes[:, :2].min(axis=0)
         hi = truss.nodes[:, :2].max(axis=0)
         self.footprint = Footprint(float(lo[0]) - 0.05, float(hi[0]) + 0.05,
@@ -200,6 +219,8 @@ class PhysicsWorld:
         margin = BASE_RADIUS + STRUCTURE_CLEARANCE - 0.02  # approach poses sit on the margin
         self.obstacles = [Box(self.footprint.xmin, self.footprint.xmax, self.footprint.ymin,
                               self.footprint.ymax).inflated(margin)]
+        #: where assemblers stand to work: no robot is pushed aside by others in here
+        self.work_band = self.obstacles[0].inflated(0.1)
         for spine in self.scene.depot.spines:  # a wall and the parts resting on both faces
             self.obstacles.append(Box(spine.x_min, spine.x_max, spine.y - DEPOT_DEPTH,
                                       spine.y + DEPOT_DEPTH).inflated(BASE_RADIUS + 0.05))
@@ -207,13 +228,23 @@ class PhysicsWorld:
         #: working band around the structure
         self.lane = Box(self.footprint.xmin, self.footprint.xmax, self.footprint.ymin,
                         self.footprint.ymax).inflated(DELIVERER_LANE)
-        first = self.scene.depot.spines[0]
-        #: the point the deliverers know as "the depot": in front of its first wall
+        spines = self.scene.depot.spines
+        first = spines[0]
+        #: the point the deliverers know as "the depot": in front of its first wall, where
+        #: they wait when no part can be had ...
         self.depot_point = np.array([first.x_min - 1.4, first.y + 1.3])
+        #: ... but the depot is the whole station: a deliverer anywhere near its walls is at
+        #: it (hears its stock, may ask for a part) and drives straight to a dispenser
+        self.depot_area = Box(min(sp.x_min for sp in spines), max(sp.x_max for sp in spines),
+                              min(sp.y for sp in spines) - DEPOT_DEPTH,
+                              max(sp.y for sp in spines) + DEPOT_DEPTH).inflated(DEPOT_REACH)
         #: drive limits per robot kind, a little under what the base actuators can do
         self.drive = {kind: DriveParams(max_speed=DRIVE_MARGIN * names.max_base_speed,
-                                        max_yaw_rate=DRIVE_MARGIN * names.max_base_yaw_rate)
+                                        max_yaw_rate=DRIVE_MARGIN * names.max_base_yaw_rate,
+                                        gain=POSITION_GAIN, yaw_gain=YAW_GAIN)
                       for kind, names in (("assembler", ASSEMBLER), ("deliverer", DELIVERER))}
+        self.dock_drive = DriveParams(max_speed=DOCK_SPEED, give_way=0.0, gain=POSITION_GAIN,
+                                      yaw_gain=YAW_GAIN)
         self._welded: dict[int, Pose] = {}
         self.debug = None  # a callable given the loop's locals every debug_every ticks ...
         self.debug_every = 250  # ... (for diagnosis)
@@ -319,6 +350,7 @@ class PhysicsWorld:
         last_progress = 0.0
         reason = None
         finished_at = None
+        settle_start = None  # every part's position SETTLE_DELAY after the last placement
         record_every = max(1, round(1.0 / (cfg.record_rate * CONTROL_DT)))
         tick = 0
         H = cost(coverage.final_masses)
@@ -331,7 +363,9 @@ class PhysicsWorld:
 
         def ready(i: int) -> bool:
             """Assembler i's arm has done its move: at its goal, or as near as it gets (held
-            by the floor, say) for ARM_SETTLE_TIMEOUT; the gates judge the result."""
+            by the floor, say) for ARM_SETTLE_TIMEOUT; the gates judge the result. (Taking an
+            arm at rest short of its goal as done made the placements slower: corrections
+            from a still-creeping arm overshoot.)"""
             if cmd_done_at[i] is None or np.abs(arm_cmd[i] - arm_goal[i]).max() >= 1e-9:
                 return False
             return (_settled(arm_cmd[i], arm_goal[i], self.arm_q(A[i]))
@@ -350,7 +384,8 @@ class PhysicsWorld:
             weld_log.append((tick, kind, eq, int(m.eq_obj1id[eq]), int(m.eq_obj2id[eq]),
                              m.eq_data[eq].copy()))
 
-        def set_nav(k: int, key: tuple, pose, precise: bool = False) -> None:
+        def set_nav(k: int, key: tuple, pose, precise: bool = False, tol: float | None = None,
+                    yaw_tol: float | None = None) -> None:
             """Point robot k at a navigation pose (a callable is evaluated only if new)."""
             if nav[k].key == key:
                 return
@@ -358,8 +393,20 @@ class PhysicsWorld:
             base = self.base_pose(robots[k])
             # a dock is inside the depot's keep-out margin by design: go straight there
             path = [pose[:2].copy()] if precise else plan_path(base[:2], pose[:2],
-                                                               self.obstacles)
-            nav[k] = _Nav(key, pose, path, precise)
+                                                               self.obstacles + parked(k))
+            nav[k] = _Nav(key, pose, path, precise, tol, yaw_tol)
+
+        def parked(k: int) -> list[Box]:
+            """The other assemblers near robot k, as boxes its path goes round: they stand
+            still most of the time, often where a path along the structure would pass, and
+            one that waits there does not step aside."""
+            here = self.base_pose(robots[k])[:2]
+            out = []
+            for o in range(na):
+                xy = self.base_pose(A[o])[:2]
+                if o != k and np.linalg.norm(xy - here) < PARKED_RANGE:
+                    out.append(Box(xy[0], xy[0], xy[1], xy[1]).inflated(2 * BASE_RADIUS + 0.05))
+            return out
 
         def approach_pose(i: int, slot: int, skip: int = 0) -> np.ndarray:
             """Where assembler i stands to work on a slot: a base pose outside the footprint
@@ -374,15 +421,15 @@ class PhysicsWorld:
                     continue
                 yaw = math.atan2(target[1] - xy[1], target[0] - xy[0])
                 q9 = np.concatenate([[xy[0], xy[1], yaw], home_arm[i]])
-                if self.ik.solve(target, axis, q9, robot=i).converged:
+                if self.ik[i].solve(target, axis, q9, SCREEN_IK_ITERS).converged:
                     if skip:
                         skip -= 1
                         continue
                     best = np.array([xy[0], xy[1], yaw])
                     break
             if best is None:
-                ap = self.ik.approach_base_pose(target, axis, self.footprint, robot=i,
-                                                clearance=STRUCTURE_CLEARANCE)
+                ap = self.ik[i].approach_base_pose(target, axis, self.footprint,
+                                                   clearance=STRUCTURE_CLEARANCE)
                 best = np.array(ap.base_pose)
             return best
 
@@ -394,8 +441,11 @@ class PhysicsWorld:
             nearest = np.clip(a, [fp.xmin, fp.ymin], [fp.xmax, fp.ymax])
             out = a - nearest
             out = out / np.linalg.norm(out) if np.linalg.norm(out) > 1e-6 else np.array([0, -1.0])
+            # places other deliverers are heading for, and robots standing about (a place a
+            # robot stands on can only be had by pushing it away)
             taken = [nav[na + o].pose[:2] for o in range(nd)
                      if o != j and nav[na + o].pose is not None]
+            taken += [bases[o][:2] for o in range(len(robots)) if o not in (i, na + j)]
             # the fan at arm's reach first, then rings further out: a queue in which every
             # deliverer has a place of its own (sharing one, they pushed each other about
             # and none ever arrived)
@@ -410,6 +460,10 @@ class PhysicsWorld:
                         return np.array([p[0], p[1], 0.0])  # cradle (link axis) along x
             p = a + (HANDOVER_OFFSET + ROBOT_CLEARANCE) * out
             return np.array([p[0], p[1], 0.0])
+
+        def close_to(k: int, i: int) -> bool:
+            """Robot k's base is within hand-over reach of assembler i's."""
+            return bool(np.linalg.norm(bases[k][:2] - bases[i][:2]) < HANDOVER_REACH)
 
         def outside(p: np.ndarray) -> np.ndarray:
             q = np.asarray(p, dtype=float)[:2]
@@ -440,25 +494,33 @@ class PhysicsWorld:
                              math.nan])
 
         travel = np.zeros(nd)  # metres driven by each deliverer
+        base_adr = np.array([r.base_qpos_adr[:3] for r in robots])
+        part_bodies = np.array([self.part_body(p) for p in range(self.ledger.total)])
+        arm_step = np.array([LIFT_RATE] + [JOINT_RATE] * 5) * CONTROL_DT
+        hold_rev = [0] * na  # bumped whenever an assembler's holding pose changes
+        W = mujoco.mjtWarning
+        bad_state = [d.warning[w] for w in (W.mjWARN_BADQPOS, W.mjWARN_BADQVEL, W.mjWARN_BADQACC)]
         last_xy = np.array([self.base_pose(r)[:2] for r in D])
         while True:
             t = now()
-            bases = [self.base_pose(r) for r in robots]
-            d_now = np.array([b[:2] for b in bases[na:]])
+            base_array = d.qpos[base_adr]
+            bases = list(base_array)
+            d_now = base_array[na:, :2]
             travel += np.linalg.norm(d_now - last_xy, axis=1)
             last_xy = d_now
-            # where each robot says it is: its parking pose once it has arrived there (so a
-            # robot waiting in place is not a moving target), else its measured pose
-            said = [nav[k].pose[:2].copy() if nav[k].pose is not None
-                    and np.linalg.norm(nav[k].pose[:2] - bases[k][:2]) < PARKED
-                    else bases[k][:2].copy() for k in range(len(robots))]
-            # -- observations and decisions (same agents as the kinematic world) ------------
-            a_xy = np.array(said[:na])
-            d_xy = np.array(said[na:])
-            r2 = cfg.comm_range
-            hears_a = np.linalg.norm(a_xy[:, None] - a_xy[None], axis=2) <= r2
-            hears_d = np.linalg.norm(d_xy[:, None] - a_xy[None], axis=2) <= r2
             decide = tick % DECIDE_EVERY == 0
+            if decide:
+                # where each robot says it is: its parking pose once it has arrived there (so
+                # a robot waiting in place is not a moving target), else its measured pose
+                said = [nav[k].pose[:2].copy() if nav[k].pose is not None
+                        and np.linalg.norm(nav[k].pose[:2] - bases[k][:2]) < PARKED
+                        else bases[k][:2].copy() for k in range(len(robots))]
+                a_xy = np.array(said[:na])
+                d_xy = np.array(said[na:])
+                r2 = cfg.comm_range
+                hears_a = np.linalg.norm(a_xy[:, None] - a_xy[None], axis=2) <= r2
+                hears_d = np.linalg.norm(d_xy[:, None] - a_xy[None], axis=2) <= r2
+            # -- observations and decisions (same agents as the kinematic world) ------------
             a_cmds = a_cmds_last if not decide else []
             for i, agent in enumerate(assemblers if decide else ()):
                 near = [broadcasts[j] for j in np.flatnonzero(hears_a[i]) if j != i]
@@ -478,9 +540,10 @@ class PhysicsWorld:
             for j, agent in enumerate(deliverers if decide else ()):
                 k = na + j
                 near = [broadcasts[i] for i in np.flatnonzero(hears_d[j])]
-                at_depot = bool(np.linalg.norm(d_xy[j] - self.depot_point) < 2.0)
+                at_depot = self.depot_area.contains(d_xy[j])
                 busy = proc[k] is not None
-                arrived = d_goal[j] is None or (nav[k].done(bases[k]) and not busy)
+                arrived = d_goal[j] is None or (not busy and (
+                    nav[k].done(bases[k]) or (nav[k].key == ("depot",) and at_depot)))
                 obs = DelivererObservation(
                     id=j, time=t, position=d_xy[j].copy(), goal=d_goal[j], arrived=arrived,
                     carrying=self.ledger.carried_type(j), at_depot=at_depot,
@@ -505,7 +568,7 @@ class PhysicsWorld:
                     proc[i] = _Procedure("place", "reach", part=held_part[i],
                                          slot=int(c.target), started=t)
                 elif c.goal is None:
-                    set_nav(i, ("hold", tuple(np.round(hold[i], 6))), hold[i])
+                    set_nav(i, ("hold", hold_rev[i]), hold[i])
             for j, c in enumerate(d_cmds):
                 k = na + j
                 d_goal[j] = None if c.goal is None else np.asarray(c.goal, dtype=float)
@@ -515,7 +578,7 @@ class PhysicsWorld:
                     busy_docks = self._busy_docks(proc)
                     part = self._next_part(c.target, reserved | {q for q, until in
                                                                  shunned.items() if until > t},
-                                           busy_docks)
+                                           busy_docks, bases[k][:2])
                     if part is not None:
                         reserved.add(part)
                         proc[k] = _Procedure("pickup", "staging", part=part, started=t)
@@ -523,14 +586,21 @@ class PhysicsWorld:
                     if self._dock_clear(carried_part[j], self._busy_docks(proc)):
                         proc[k] = _Procedure("return", "staging", part=carried_part[j],
                                              started=t)
+                elif c.action == "handover" and not close_to(k, int(c.target)):
+                    # the agent's goal and the assembler's position agree, but the base is
+                    # not beside it (it arrived at a target t that lies next to the
+                    # assembler): go to it first
+                    i = int(c.target)
+                    again = int(t // 5.0) if nav[k].done(bases[k]) else 0
+                    set_nav(k, ("meet", i, tuple(np.round(bases[i][:2], 3)), again),
+                            lambda j=j, i=i: meet_pose(j, i))
                 elif c.action == "handover":
                     i = int(c.target)
                     ac = a_cmds[i]
                     part_type = self.ledger.carried_type(j)
-                    close = np.linalg.norm(bases[k][:2] - bases[i][:2]) < HANDOVER_REACH
                     if (ac.action == "accept" and part_type in (ac.target or ())
                             and proc[i] is None and a_held[i] is None
-                            and nav[k].done(bases[k]) and close):
+                            and nav[k].done(bases[k])):
                         proc[i] = _Procedure("grasp", "turn", part=carried_part[j], other=j,
                                              started=t)
                         proc[k] = _Procedure("handover", "wait", part=carried_part[j],
@@ -550,9 +620,12 @@ class PhysicsWorld:
                     else:
                         # a target t is where the deliverer asks t's owner: it goes to the
                         # nearest point of its lane, clear of where the assemblers work
-                        set_nav(k, ("point", tuple(np.round(g, 6))),
+                        # (keyed to a 0.25 m cell: a deliverer holding where it is sends
+                        # its own, slightly drifting, position as its goal)
+                        set_nav(k, ("point", tuple(np.round(g * 4.0))),
                                 lambda k=k, g=g: np.array([*clear_spot(
-                                    k, self.lane.push_out(outside(g))), math.nan]))
+                                    k, self.lane.push_out(outside(g))), math.nan]),
+                                tol=POINT_TOL)
 
             # -- procedures: the physical side of each action -------------------------------------
             for j in range(nd):
@@ -566,7 +639,7 @@ class PhysicsWorld:
                     dock = np.array(disp.dock)
                     if p.kind == "pickup":
                         # dock under the part where it is (a hub can roll along its rails)
-                        actual = self.part_pose(p.part).pos
+                        actual = d.xpos[self.part_body(p.part)]
                         shift = actual[:2] - np.asarray(disp.rest.pos[:2])
                         inward = np.asarray(disp.inward)
                         shift -= shift.dot(inward) * inward  # along the rails only
@@ -574,13 +647,16 @@ class PhysicsWorld:
                             dock[:2] += shift
                             staging[:2] += shift
                     if p.stage == "staging":
-                        # line up squarely in front of the dispenser before going in
-                        set_nav(k, ("staging", p.part, p.kind, p.tries), staging)
+                        # drive to the dispenser, and line up squarely in front of it
+                        # before going in
+                        set_nav(k, ("staging", p.part, p.kind, p.tries), staging,
+                                tol=STAGING_PASS, yaw_tol=math.pi)
                         if nav[k].done(bases[k]):
                             p.stage = "line-up"
                     if p.stage == "line-up":
-                        set_nav(k, ("line-up", p.part, p.kind, p.tries), staging, precise=True)
-                        if np.linalg.norm(bases[k][:2] - staging[:2]) > 0.15:
+                        set_nav(k, ("line-up", p.part, p.kind, p.tries), staging, precise=True,
+                                tol=LINE_UP_TOL, yaw_tol=LINE_UP_YAW_TOL)
+                        if np.linalg.norm(bases[k][:2] - staging[:2]) > STAGING_PASS + 0.15:
                             p.tries += 1  # pushed off: go round to the staging pose again
                             p.stage = "staging"
                         elif nav[k].done(bases[k]):
@@ -602,9 +678,12 @@ class PhysicsWorld:
                             # "arrived", and a return would let go of its part where it is
                             continue
                         if p.kind == "pickup":
+                            # (the cheap distance first; the gate's poses only when near)
+                            near = np.linalg.norm(d.site_xpos[D[j].holder_site_id]
+                                                  - d.xpos[self.part_body(p.part)]) <= GRASP_GATE
                             gate = grasp_gate(Pose.of_site(d, D[j].holder_site_id),
-                                              self.part_pose(p.part), GRASP_GATE)
-                            if gate.ok and nav[k].done(bases[k]):
+                                              self.part_pose(p.part), GRASP_GATE) if near else None
+                            if near and gate.ok and nav[k].done(bases[k]):
                                 eq = self.welds.attach_at_site(d, D[j].holder_site_id,
                                                                self.part_body(p.part),
                                                                eq_id=cradle_weld[j])
@@ -628,10 +707,13 @@ class PhysicsWorld:
                             p.stage = "back"
                     elif p.stage == "back":
                         set_nav(k, ("back", p.part, p.kind), staging)
-                        if nav[k].done(bases[k]):
+                        if np.linalg.norm(bases[k][:2] - dock[:2]) > BACKED_OUT:
                             proc[k] = None
-                elif p.kind == "handover" and proc[p.other] is None:
-                    proc[k] = None  # the assembler finished its grasp (or gave up)
+                elif p.kind == "handover" and (proc[p.other] is None
+                                               or proc[p.other].stage == "retract"):
+                    # the hand holds the part (or gave up): the deliverer may go while the
+                    # arm draws back (a part in a hand touches no robot)
+                    proc[k] = None
 
             for i in range(na):
                 p = proc[i]
@@ -650,7 +732,7 @@ class PhysicsWorld:
                             q9 = np.concatenate([bases[i], self.arm_q(r)])
                             p.stage = "reach"
                     if p.stage == "reach":
-                        sol = self.ik.solve(pose.pos, axis, q9, robot=i)
+                        sol = self.ik[i].solve(pose.pos, axis, q9)
                         arm_goal[i] = sol.q_targets
                         p.stage = "grasp"
                     elif p.stage == "grasp":
@@ -675,7 +757,7 @@ class PhysicsWorld:
                             p.stage = "retract"
                         elif ready(i):
                             p.tries += 1  # refine the reach from where the arm is now
-                            sol = self.ik.solve(pose.pos, axis, q9, robot=i)
+                            sol = self.ik[i].solve(pose.pos, axis, q9)
                             arm_goal[i] = sol.q_targets
                             if p.tries > 5:
                                 arm_goal[i] = home_arm[i]
@@ -730,10 +812,14 @@ class PhysicsWorld:
                                     arm_goal[i] = home_arm[i]
                                     p.stage = "restand"
                             else:
-                                # correct the reach by the measured error of the part
+                                # correct the reach by the measured error of the part, from
+                                # the joint targets that gave it (a warm start a few mm
+                                # away: a few IK iterations, and the arm's sag under the
+                                # load stays the same offset, so corrections converge)
                                 p.target = p.target + (designed.pos - now_pose.pos)
-                                arm_goal[i] = self._reach(i, p.target, designed, is_link, q9,
-                                                          p.part)
+                                warm = np.concatenate([bases[i], arm_goal[i]])
+                                arm_goal[i] = self._reach(i, p.target, designed, is_link, warm,
+                                                          p.part, CORRECTION_IK_ITERS)
                     elif p.stage == "restand":
                         if ready(i):
                             skip = p.stands % STAND_TRIES
@@ -743,7 +829,11 @@ class PhysicsWorld:
                             if nav[i].done(bases[i]):
                                 p.stage = "reach"
                     elif p.stage == "retract" and ready(i):
+                        # wait facing away from the structure, where deliverers come from
                         hold[i] = self.base_pose(r)
+                        hold[i][:2] = outside(hold[i][:2])  # (a base pushed in goes out)
+                        hold[i][2] = self._outward_yaw(hold[i][:2])
+                        hold_rev[i] += 1
                         proc[i] = None
 
             # -- actuation ---------------------------------------------------------------------
@@ -802,15 +892,15 @@ class PhysicsWorld:
                 near = [others_xy[o] for o in range(len(robots)) if o != k]
                 params = self.drive[rob.kind]
                 if n.precise:
-                    params = DriveParams(max_speed=DOCK_SPEED, give_way=0.0)
-                v = drive_command(bases[k], wp, n_final, yaw_goal, near, params)
+                    params = self.dock_drive
+                v = drive_command(bases[k], wp, n_final, yaw_goal, near, params,
+                                  keep_out=self.work_band)
                 for a_id, val in zip(rob.actuator_ids[:3], v, strict=True):
                     d.ctrl[a_id] = val
                 if nav[k].done(bases[k]) and k >= na and proc[k] is None:
                     hold[k] = bases[k]
             for i, r in enumerate(A):
-                step = np.array([LIFT_RATE] + [JOINT_RATE] * 5) * CONTROL_DT
-                arm_cmd[i] = arm_cmd[i] + np.clip(arm_goal[i] - arm_cmd[i], -step, step)
+                arm_cmd[i] = arm_cmd[i] + np.clip(arm_goal[i] - arm_cmd[i], -arm_step, arm_step)
                 if np.abs(arm_cmd[i] - arm_goal[i]).max() >= 1e-9:
                     cmd_done_at[i] = None
                 elif cmd_done_at[i] is None:
@@ -820,7 +910,7 @@ class PhysicsWorld:
             ctrl_log.append(d.ctrl.copy())
 
             if tick % record_every == 0:
-                parts_xyz = np.array([d.xpos[self.part_body(p)] for p in range(self.ledger.total)])
+                parts_xyz = d.xpos[part_bodies]
                 if prev_parts is not None:
                     moving = np.linalg.norm(parts_xyz - prev_parts, axis=1).max()
                     max_ee_speed = max(max_ee_speed, moving / (record_every * CONTROL_DT))
@@ -837,12 +927,16 @@ class PhysicsWorld:
                 self.progress(self.ledger.placed_count() / self.ledger.total)
 
             # -- faults and the end ----------------------------------------------------------
-            if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.isfinite(
-                    d.qpos).all():
+            # MuJoCo flags a bad position, velocity or acceleration itself (and resets the
+            # state): checked every tick; any other warning and finiteness every second
+            if any(w.number > 0 for w in bad_state):
                 reason = "fault: MuJoCo reported a bad state (NaN or bad acceleration)"
-            for w in range(len(d.warning)):
-                if d.warning[w].number > 0 and reason is None:
-                    reason = f"fault: MuJoCo warning {mujoco.mjtWarning(w).name}"
+            elif tick % 50 == 0:
+                if not np.isfinite(d.qpos).all():
+                    reason = "fault: MuJoCo reported a bad state (NaN or bad acceleration)"
+                for w in range(len(d.warning)):
+                    if d.warning[w].number > 0 and reason is None:
+                        reason = f"fault: MuJoCo warning {mujoco.mjtWarning(w).name}"
             if reason is None and now() - last_progress > cfg.stall_time:
                 reason = f"stalled: nothing picked up, handed over or placed for " \
                          f"{cfg.stall_time:.0f} s"
@@ -852,12 +946,13 @@ class PhysicsWorld:
                 break
             if self.ledger.all_placed() and finished_at is None:
                 finished_at = now()
-                settle_start = np.array([d.xpos[self.part_body(p)]
-                                         for p in range(self.ledger.total)])
+            if (finished_at is not None and settle_start is None
+                    and now() - finished_at >= SETTLE_DELAY):
+                settle_start = d.xpos[part_bodies]
             if finished_at is not None and now() - finished_at >= cfg.settle_time:
                 break
 
-        faulted = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
+        faulted = any(w.number > 0 for w in bad_state)
         if faulted:
             # after an unstable step MuJoCo resets the data; report (and record) the state
             # just before it from a separate MjData, leaving the simulation's own untouched
@@ -874,8 +969,8 @@ class PhysicsWorld:
         final_pose, max_pos_err, max_ang_err = self._final_pose()
         d = self.data
         settle_move = None
-        if finished_at is not None:
-            end = np.array([d.xpos[self.part_body(p)] for p in range(self.ledger.total)])
+        if settle_start is not None:
+            end = d.xpos[part_bodies]
             settle_move = float(np.linalg.norm(end - settle_start, axis=1).max())
         completed = reason is None and self.ledger.all_placed()
         sim_steps = tick * PHYSICS_SUBSTEPS
@@ -926,7 +1021,7 @@ class PhysicsWorld:
         return pose.pos.copy(), (pose.axis(0) if is_link else None)
 
     def _reach(self, i: int, target: np.ndarray, designed: Pose, is_link: bool,
-               q9: np.ndarray, part: int | None = None) -> np.ndarray:
+               q9: np.ndarray, part: int | None = None, max_iters: int = 200) -> np.ndarray:
         """Arm targets that bring the held part's axis along the designed one: the IK aligns
         the part's own axis as the hand holds it (a grasp is gated on position only)."""
         axis = designed.axis(0) if is_link else None
@@ -934,7 +1029,8 @@ class PhysicsWorld:
         if is_link and part is not None:
             site = Pose.of_site(self.data, self.scene.assemblers[i].holder_site_id)
             site_axis = site.mat.T @ self.part_pose(part).axis(0)
-        return self.ik.solve(target, axis, q9, robot=i, site_axis=site_axis).q_targets
+        return self.ik[i].solve(target, axis, q9, max_iters,
+                                site_axis=site_axis).q_targets
 
     def _stand_candidates(self, target: np.ndarray) -> list[np.ndarray]:
         """Base positions to try for a target: on the footprint's margin in front of or
@@ -960,16 +1056,31 @@ class PhysicsWorld:
         orientation it had when it was welded, a link the designed axis with its own roll."""
         return self._welded[slot]
 
-    def _next_part(self, part_type: str, reserved: set[int], busy_docks: list) -> int | None:
-        """The depot's next part of this type whose dock is clear of deliverers docking now
-        (two bases cannot dock at dispensers closer than their diameter)."""
+    def _next_part(self, part_type: str, reserved: set[int], busy_docks: list,
+                   near: np.ndarray) -> int | None:
+        """The depot's part of this type nearest `near` (by staging pose) whose dock is clear
+        of deliverers docking now (two bases cannot dock at dispensers closer than their
+        diameter); ties to the lower part id."""
         k = self.types.index(part_type)
+        best, best_d = None, math.inf
         for part in np.flatnonzero((self.ledger.status == DEPOT) & (self.ledger.part_type == k)):
-            if int(part) in reserved:
+            part = int(part)
+            if part in reserved or not self._dock_clear(part, busy_docks):
                 continue
-            if self._dock_clear(int(part), busy_docks):
-                return int(part)
-        return None
+            staging = self._dispenser(part).staging
+            dist = math.hypot(staging[0] - near[0], staging[1] - near[1])
+            if dist < best_d - 1e-9:
+                best, best_d = part, dist
+        return best
+
+    def _outward_yaw(self, xy: np.ndarray) -> float:
+        """The heading from the structure's footprint out through xy."""
+        fp = self.footprint
+        nearest = np.clip(xy, [fp.xmin, fp.ymin], [fp.xmax, fp.ymax])
+        out = np.asarray(xy, dtype=float) - nearest
+        if np.linalg.norm(out) < 1e-6:
+            return 0.0
+        return math.atan2(out[1], out[0])
 
     def _busy_docks(self, procedures) -> list:
         """Docks of the dispensers deliverers are docking at now (picking up or returning)."""

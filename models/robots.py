@@ -184,7 +184,7 @@ class DelivererNames:
     home_key: str = _name("home")
 
     carry_height: float = 0.68
-    max_base_speed: float = 1.5
+    max_base_speed: float = 2.0  # m/s, as fast warehouse bases drive
     max_base_yaw_rate: float = 2.5
 
     @property

@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 
@@ -199,6 +199,7 @@ class Scene:
     depot: DepotLayout
     spawn: SpawnPoses
     home_key: int
+    _designed: dict[str, Pose] = field(default_factory=dict, init=False, repr=False)
 
     def make_data(self) -> mujoco.MjData:
         """Fresh data reset to the home keyframe (robots at spawn, parts in the depot)."""
@@ -217,8 +218,13 @@ class Scene:
         raise SceneError(f"no part named {name!r}")
 
     def designed_pose(self, slot_key: str) -> Pose:
-        """World pose a part must take in ``slot_key`` (structure raised by its z offset)."""
-        return designed_pose(self.truss, self.truss.slots[self.truss.slot_index(slot_key)])
+        """World pose a part must take in ``slot_key`` (structure raised by its z offset);
+        computed once per slot (poses are immutable)."""
+        pose = self._designed.get(slot_key)
+        if pose is None:
+            pose = designed_pose(self.truss, self.truss.slots[self.truss.slot_index(slot_key)])
+            self._designed[slot_key] = pose
+        return pose
 
     def part_pose(self, data: mujoco.MjData, slot_key: str) -> Pose:
         """Current pose of the part made for ``slot_key`` (after mj_forward/mj_kinematics)."""

@@ -52,3 +52,20 @@ def test_drive_command_heads_for_the_waypoint_and_gives_way():
     stop = drive_command(np.array([1.0, 1.0, 0.3]), np.array([1.0, 1.0]), True, 0.3,
                          [np.array([1.3, 1.0])], params)
     assert np.allclose(stop, 0.0)  # at its goal it holds its place
+
+
+def test_no_robot_is_pushed_aside_inside_the_work_band():
+    """A base moving along beside the structure is not shoved into it by a robot passing."""
+    params = DriveParams(max_speed=1.0)
+    pose = np.array([1.0, -0.5, 0.0])
+    goal = np.array([1.6, -0.5])  # beyond the settle radius: others push as it goes
+    passer = [np.array([1.0, -1.1])]  # 0.6 m away, on the far side from the structure
+    band = Box(-0.5, 3.5, -0.6, 1.1)
+    alone = drive_command(pose, goal, True, 0.0, [], params)
+    pushed = drive_command(pose, goal, True, 0.0, passer, params)
+    held = drive_command(pose, goal, True, 0.0, passer, params, keep_out=band)
+    assert pushed[1] > 0.05  # outside a work band it gives way: here towards the structure
+    assert np.allclose(held, alone)
+    outside_band = Box(-0.5, 3.5, -0.3, 1.1)
+    assert np.allclose(drive_command(pose, goal, True, 0.0, passer, params,
+                                     keep_out=outside_band), pushed)

@@ -32,7 +32,7 @@
       </default>
       <default class="dlv_base_dof">
         <joint limited="false" damping="0" armature="0"/>
-        <velocity forcerange="-500 500" ctrlrange="-1.5 1.5" kv="600"/>
+        <velocity forcerange="-500 500" ctrlrange="-2 2" kv="600"/>
       </default>
     </default>
   </default>
