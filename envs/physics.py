@@ -74,7 +74,8 @@ LINE_UP_TOL = 0.02  # m ... to this, and to LINE_UP_YAW_TOL, before it docks pre
 LINE_UP_YAW_TOL = math.radians(2.0)
 BACKED_OUT = 0.5  # m out of a dock: the deliverer is clear of the depot and goes on
 POINT_TOL = 0.25  # m: a deliverer at a sampled target t asks there; no need to stop on it
-DEPOT_REACH = 1.5  # m around the depot's walls: a deliverer here is at the depot
+DEPOT_REACH = 1.5  # m around the depot's walls: a deliverer here is at the depot, ...
+DEPOT_POINT_REACH = 2.0  # m ... as it is this near the depot point (its waiting places)
 DRIVE_MARGIN = 0.9  # of a base's top speed and yaw rate that navigation uses
 JOINT_RATE = 1.5  # rad/s, arm joint targets move at most this fast
 LIFT_RATE = 0.4  # m/s
@@ -540,7 +541,8 @@ class PhysicsWorld:
             for j, agent in enumerate(deliverers if decide else ()):
                 k = na + j
                 near = [broadcasts[i] for i in np.flatnonzero(hears_d[j])]
-                at_depot = self.depot_area.contains(d_xy[j])
+                at_depot = self.depot_area.contains(d_xy[j]) or bool(
+                    np.linalg.norm(d_xy[j] - self.depot_point) < DEPOT_POINT_REACH)
                 busy = proc[k] is not None
                 arrived = d_goal[j] is None or (not busy and (
                     nav[k].done(bases[k]) or (nav[k].key == ("depot",) and at_depot)))
@@ -818,8 +820,8 @@ class PhysicsWorld:
                                 # load stays the same offset, so corrections converge)
                                 p.target = p.target + (designed.pos - now_pose.pos)
                                 warm = np.concatenate([bases[i], arm_goal[i]])
-                                arm_goal[i] = self._reach(i, p.target, designed, is_link, warm,
-                                                          p.part, CORRECTION_IK_ITERS)
+                                arm_goal[i] = self._reach(i, p.target, designed, is_link, q9,
+                                                          p.part, warm)
                     elif p.stage == "restand":
                         if ready(i):
                             skip = p.stands % STAND_TRIES
@@ -1021,16 +1023,22 @@ class PhysicsWorld:
         return pose.pos.copy(), (pose.axis(0) if is_link else None)
 
     def _reach(self, i: int, target: np.ndarray, designed: Pose, is_link: bool,
-               q9: np.ndarray, part: int | None = None, max_iters: int = 200) -> np.ndarray:
+               q9: np.ndarray, part: int | None = None, warm: np.ndarray | None = None
+               ) -> np.ndarray:
         """Arm targets that bring the held part's axis along the designed one: the IK aligns
-        the part's own axis as the hand holds it (a grasp is gated on position only)."""
+        the part's own axis as the hand holds it (a grasp is gated on position only). With
+        `warm` (the last targets), a short solve from there first, the full one from q9 only
+        if that does not converge."""
         axis = designed.axis(0) if is_link else None
         site_axis = None
         if is_link and part is not None:
             site = Pose.of_site(self.data, self.scene.assemblers[i].holder_site_id)
             site_axis = site.mat.T @ self.part_pose(part).axis(0)
-        return self.ik[i].solve(target, axis, q9, max_iters,
-                                site_axis=site_axis).q_targets
+        if warm is not None:
+            sol = self.ik[i].solve(target, axis, warm, CORRECTION_IK_ITERS, site_axis=site_axis)
+            if sol.converged:
+                return sol.q_targets
+        return self.ik[i].solve(target, axis, q9, site_axis=site_axis).q_targets
 
     def _stand_candidates(self, target: np.ndarray) -> list[np.ndarray]:
         """Base positions to try for a target: on the footprint's margin in front of or
