@@ -22,14 +22,12 @@ demo: $(STAMP)
 	$(BIN)/trussim plot runs/demo --out runs/demo-plots
 	$(BIN)/trussim build a-bridge-3d --world kinematic --assemblers 4 --deliverers 4 \
 		--seed 0 --out runs/demo-kinematic
-	$(BIN)/trussim render runs/demo-kinematic --out runs/demo-kinematic.mp4 \
-		--png runs/demo-kinematic.png
 	$(BIN)/trussim partition a-bridge-3d --robots 4 --seed 0 --plot runs/demo-partition.png
 	@echo "outputs:"
 	@echo "  runs/demo.mp4, runs/demo.png  the a-bridge-3d physics build (MuJoCo, 4 + 4 robots): video, last frame"
 	@echo "  runs/demo/          its run folder (summary.json, final_pose.json, states.npz, scene.mjb, ...)"
 	@echo "  runs/demo-plots/    masses, demand, cost and parts placed over time"
-	@echo "  runs/demo-kinematic/, runs/demo-kinematic.mp4, .png  the same build by point robots"
+	@echo "  runs/demo-kinematic/  the same build by point robots (trussim render it for a video)"
 	@echo "  runs/demo-partition.png  equal-mass partition of a-bridge-3d"
 
 test: $(STAMP)
