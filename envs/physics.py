@@ -97,6 +97,8 @@ PARKED = 0.15  # m: a robot this close to its parking pose reports that pose as 
 PARKED_RANGE = 4.0  # m: assemblers nearer than this are obstacles for a path being planned
 DELIVERER_LANE = 2.3  # m from the structure's footprint
 CORRECTION_IK_ITERS = 40  # per IK attempt for a correction of a few mm from a warm start
+CORRECTION_POS_TOL = 0.0015  # m, and ...
+CORRECTION_AXIS_TOL = 1.0  # deg: a correction's IK result good enough to use
 SCREEN_IK_ITERS = 60  # per IK attempt when screening a place to stand for reach
 PLACE_TRIES = 12  # corrections of a reach before the assembler works from another place
 STAND_TRIES = 5  # places an assembler tries before the placement is a fault
@@ -1036,7 +1038,10 @@ class PhysicsWorld:
             site_axis = site.mat.T @ self.part_pose(part).axis(0)
         if warm is not None:
             sol = self.ik[i].solve(target, axis, warm, CORRECTION_IK_ITERS, site_axis=site_axis)
-            if sol.converged:
+            # near enough for a correction (the gate is 5 mm, 3 deg): a full solve from
+            # scratch, with its restarts, costs tens of times more
+            if sol.converged or (sol.position_error < CORRECTION_POS_TOL
+                                 and sol.axis_error_deg < CORRECTION_AXIS_TOL):
                 return sol.q_targets
         return self.ik[i].solve(target, axis, q9, site_axis=site_axis).q_targets
 
