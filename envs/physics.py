@@ -249,6 +249,8 @@ class PhysicsWorld:
         self.dock_drive = DriveParams(max_speed=DOCK_SPEED, give_way=0.0, gain=POSITION_GAIN,
                                       yaw_gain=YAW_GAIN)
         self._welded: dict[int, Pose] = {}
+        #: each part's dispenser (by ledger part id, whose resting place it is)
+        self._dispensers = [self.scene.depot.for_slot(key) for key in self.slot_keys]
         self.debug = None  # a callable given the loop's locals every debug_every ticks ...
         self.debug_every = 250  # ... (for diagnosis)
 
@@ -440,10 +442,8 @@ class PhysicsWorld:
             """Where deliverer j waits for assembler i: on the side away from the structure,
             at the first of a fan of places that no other deliverer is heading for."""
             a = self.base_pose(A[i])[:2]
-            fp = self.footprint
-            nearest = np.clip(a, [fp.xmin, fp.ymin], [fp.xmax, fp.ymax])
-            out = a - nearest
-            out = out / np.linalg.norm(out) if np.linalg.norm(out) > 1e-6 else np.array([0, -1.0])
+            out = self._outward(a)
+            out = np.array([0, -1.0]) if out is None else out
             # places other deliverers are heading for, and robots standing about (a place a
             # robot stands on can only be had by pushing it away)
             taken = [nav[na + o].pose[:2] for o in range(nd)
@@ -590,15 +590,7 @@ class PhysicsWorld:
                     if self._dock_clear(carried_part[j], self._busy_docks(proc)):
                         proc[k] = _Procedure("return", "staging", part=carried_part[j],
                                              started=t)
-                elif c.action == "handover" and not close_to(k, int(c.target)):
-                    # the agent's goal and the assembler's position agree, but the base is
-                    # not beside it (it arrived at a target t that lies next to the
-                    # assembler): go to it first
-                    i = int(c.target)
-                    again = int(t // 5.0) if nav[k].done(bases[k]) else 0
-                    set_nav(k, ("meet", i, tuple(np.round(bases[i][:2], 3)), again),
-                            lambda j=j, i=i: meet_pose(j, i))
-                elif c.action == "handover":
+                elif c.action == "handover" and close_to(k, int(c.target)):
                     i = int(c.target)
                     ac = a_cmds[i]
                     part_type = self.ledger.carried_type(j)
@@ -609,11 +601,14 @@ class PhysicsWorld:
                                              started=t)
                         proc[k] = _Procedure("handover", "wait", part=carried_part[j],
                                              other=i, started=t)
-                elif c.action == "approach":
+                elif c.action in ("approach", "handover"):
+                    # (a hand-over asked from beyond reach: the agent's goal and the
+                    # assembler's position agree, but it arrived at a target t next to the
+                    # assembler; it goes to the assembler first)
                     i = int(c.target)
                     # a deliverer queued beyond arm's reach looks again for a free place
                     # near the assembler every few seconds
-                    far = np.linalg.norm(bases[k][:2] - bases[i][:2]) >= HANDOVER_REACH
+                    far = not close_to(k, i)
                     again = int(t // 5.0) if far and nav[k].done(bases[k]) else 0
                     set_nav(k, ("meet", i, tuple(np.round(bases[i][:2], 3)), again),
                             lambda j=j, i=i: meet_pose(j, i))
@@ -682,12 +677,10 @@ class PhysicsWorld:
                             # "arrived", and a return would let go of its part where it is
                             continue
                         if p.kind == "pickup":
-                            # (the cheap distance first; the gate's poses only when near)
-                            near = np.linalg.norm(d.site_xpos[D[j].holder_site_id]
-                                                  - d.xpos[self.part_body(p.part)]) <= GRASP_GATE
-                            gate = grasp_gate(Pose.of_site(d, D[j].holder_site_id),
-                                              self.part_pose(p.part), GRASP_GATE) if near else None
-                            if near and gate.ok and nav[k].done(bases[k]):
+                            docked = nav[k].done(bases[k])  # the gate only once docked
+                            gate = docked and grasp_gate(Pose.of_site(d, D[j].holder_site_id),
+                                                         self.part_pose(p.part), GRASP_GATE)
+                            if gate and gate.ok:
                                 eq = self.welds.attach_at_site(d, D[j].holder_site_id,
                                                                self.part_body(p.part),
                                                                eq_id=cradle_weld[j])
@@ -1086,14 +1079,17 @@ class PhysicsWorld:
                 best, best_d = part, dist
         return best
 
+    def _outward(self, xy: np.ndarray) -> np.ndarray | None:
+        """Unit vector from the structure's footprint out through xy (None inside it)."""
+        fp = self.footprint
+        out = np.asarray(xy, dtype=float) - np.clip(xy, [fp.xmin, fp.ymin], [fp.xmax, fp.ymax])
+        norm = np.linalg.norm(out)
+        return out / norm if norm > 1e-6 else None
+
     def _outward_yaw(self, xy: np.ndarray) -> float:
         """The heading from the structure's footprint out through xy."""
-        fp = self.footprint
-        nearest = np.clip(xy, [fp.xmin, fp.ymin], [fp.xmax, fp.ymax])
-        out = np.asarray(xy, dtype=float) - nearest
-        if np.linalg.norm(out) < 1e-6:
-            return 0.0
-        return math.atan2(out[1], out[0])
+        out = self._outward(xy)
+        return 0.0 if out is None else math.atan2(out[1], out[0])
 
     def _busy_docks(self, procedures) -> list:
         """Docks of the dispensers deliverers are docking at now (picking up or returning)."""
@@ -1106,7 +1102,7 @@ class PhysicsWorld:
         return all(np.linalg.norm(dock - np.asarray(b)) > DOCK_SEPARATION for b in busy_docks)
 
     def _dispenser(self, part: int):
-        return self.scene.depot.for_slot(self.slot_keys[part])
+        return self._dispensers[part]
 
     def _weld_into_structure(self, part: int, slot: int, spare: list[int], weld) -> None:
         """Weld the part at its designed pose to each placed neighbour (and the world if it
