@@ -27,8 +27,21 @@ def slot_owners(truss: Truss, dim: int, own_id: int, own_centre: np.ndarray,
 
 
 #: "connected": the placement rules below (a structure grows from its grounded nodes);
-#: "free": any unplaced slot, the paper's Sec. III assumption of independent components.
-BUILD_ORDERS = ("connected", "free")
+#: "free": any unplaced slot, the paper's Sec. III assumption of independent components;
+#: "auto": "free" for a structure lying in the robots' plane (the paper's 2D simulations:
+#: every node rests on the floor, nothing hangs from anything), "connected" for one that
+#: stands up (gravity: "a 3D structure should be built from the ground up", Sec. IV-B).
+BUILD_ORDERS = ("auto", "connected", "free")
+
+
+def resolve_order(truss: Truss, order: str) -> str:
+    """The build order a run uses: `order` itself, or what "auto" means for this truss."""
+    if order not in BUILD_ORDERS:
+        raise ConfigError(f"unknown build order {order!r}; choose one of "
+                          f"{', '.join(BUILD_ORDERS)}")
+    if order == "auto":
+        return "free" if truss.planar else "connected"
+    return order
 
 
 class BuildRules:
@@ -36,10 +49,7 @@ class BuildRules:
     link touches; a link goes on an edge with at least one end connector placed."""
 
     def __init__(self, truss: Truss, order: str = "connected"):
-        if order not in BUILD_ORDERS:
-            raise ConfigError(f"unknown build order {order!r}; choose one of "
-                              f"{', '.join(BUILD_ORDERS)}")
-        self.order = order
+        self.order = resolve_order(truss, order)
         self.truss = truss
         slots = truss.slots
         self.n_nodes = len(truss.nodes)

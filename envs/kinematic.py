@@ -10,6 +10,7 @@ and executes Commands.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -49,7 +50,7 @@ class KinematicConfig:
     max_time: float = 100_000.0  # s of simulated construction before giving up
     coverage_steps: int = 3000  # ticks of the coverage controller at most
     max_retries: int = 3  # new targets a deliverer tries before returning a part
-    order: str = "connected"  # build order: "connected" (from the grounded nodes) or "free"
+    order: str = "auto"  # "connected", "free", or "auto" (see construction.BUILD_ORDERS)
 
     def __post_init__(self) -> None:
         checks = {
@@ -93,14 +94,15 @@ class _Mover:
     def time_to_goal(self, speed: float) -> float:
         if self.goal is None:
             return np.inf
-        d = float(np.linalg.norm(self.goal - self.position))
+        delta = self.goal - self.position
+        d = math.sqrt(float(delta @ delta))
         return d / speed if d > 0 else np.inf
 
     def advance(self, dt: float, speed: float) -> None:
         if self.goal is None:
             return
         delta = self.goal - self.position
-        d = float(np.linalg.norm(delta))
+        d = math.sqrt(float(delta @ delta))
         if d == 0.0:
             return
         step = speed * dt
@@ -140,13 +142,32 @@ class KinematicWorld:
         self.depot = depot_position(self.density)
         self.ledger = PartLedger(truss, self.types)
 
-    def run(self) -> KinematicResult:
+    def run_coverage(self) -> CoverageRun:
+        """The coverage phase alone (Algorithm 1, line 2), from a copy of this world's
+        Generator: a sweep runs it once for every build that shares the assemblers, the
+        structure, the seed and the communication range, and hands it to `run`."""
+        cfg = self.config
+        rng = np.random.Generator(type(self.rng.bit_generator)())
+        rng.bit_generator.state = self.rng.bit_generator.state
+        initial = initial_deployment(self.density.site, self.depot, cfg.assemblers, rng)
+        return run_coverage(self.coverage, initial, comm_range=cfg.comm_range,
+                            max_steps=cfg.coverage_steps)
+
+    def run(self, coverage: CoverageRun | None = None) -> KinematicResult:
+        """The whole build; `coverage`, if given, must be this world's own coverage phase
+        (from `run_coverage` of a world with the same structure, assemblers, communication
+        range, coverage steps and seed): the build is then the same, only faster."""
         wall0 = time.perf_counter()
         cfg = self.config
         na, nd = cfg.assemblers, cfg.deliverers
         initial = initial_deployment(self.density.site, self.depot, na, self.rng)
-        coverage = run_coverage(self.coverage, initial, comm_range=cfg.comm_range,
-                                max_steps=cfg.coverage_steps)
+        if coverage is None:
+            coverage = run_coverage(self.coverage, initial, comm_range=cfg.comm_range,
+                                    max_steps=cfg.coverage_steps)
+        elif (coverage.positions[0].shape != initial.shape
+              or not np.array_equal(coverage.positions[0], initial)):
+            raise ConfigError("the coverage phase given to this build started from another "
+                              "deployment (another seed, structure or team size)")
         wall_cov = time.perf_counter() - wall0
         centres = coverage.final_positions.copy()
         t0 = coverage.duration
@@ -195,16 +216,19 @@ class KinematicWorld:
         d_memo: list = [None] * nd
         depot_bytes = self.depot.tobytes()
         rounds_here = 0
+        moved = True
         while True:
             # -- one synchronous round at time t ---------------------------------------
-            a_pos = positions(a_move)
-            d_pos = positions(d_move)
-            r = cfg.comm_range
-            aa = np.linalg.norm(a_pos[:, None, :] - a_pos[None, :, :], axis=2) <= r
-            da = np.linalg.norm(d_pos[:, None, :] - a_pos[None, :, :], axis=2) <= r
-            before = [(a.state, d.state) for a, d in zip(assemblers, deliverers, strict=False)]
+            if moved:  # who hears whom changes only when the robots move
+                a_pos = positions(a_move)
+                d_pos = positions(d_move)
+                r = cfg.comm_range
+                aa = np.linalg.norm(a_pos[:, None, :] - a_pos[None, :, :], axis=2) <= r
+                da = np.linalg.norm(d_pos[:, None, :] - a_pos[None, :, :], axis=2) <= r
+                everyone = bool(aa.all() and da.all())  # the usual case: all within range
+                moved = False
+            before = [a.state for a in assemblers] + [d.state for d in deliverers]
             a_cmds: list[Command] = []
-            everyone = bool(aa.all() and da.all())  # the usual case: all within range
             all_bc = [broadcasts[j] for j in range(na)]
             for i, agent in enumerate(assemblers):
                 near = ([b for j, b in enumerate(all_bc) if j != i] if everyone else
@@ -292,7 +316,7 @@ class KinematicWorld:
                     a_busy_until[i] = t + cfg.assembly_time
                     changed = True
                     event("assembling", robot=f"assembler{i}", slot=self.truss.slots[a_task[i]].key)
-            after = [(a.state, d.state) for a, d in zip(assemblers, deliverers, strict=False)]
+            after = [a.state for a in assemblers] + [d.state for d in deliverers]
             changed |= before != after
 
             if ledger.all_placed():
@@ -321,6 +345,7 @@ class KinematicWorld:
                 break
             for m in a_move + d_move:
                 m.advance(dt, speed)
+            moved = True
             t = t + dt
             for i in range(na):
                 if a_busy_until[i] <= t + 1e-12:
@@ -343,6 +368,7 @@ class KinematicWorld:
             "structure": self.truss.name,
             "world": "kinematic",
             "policy": cfg.policy,
+            "order": self.rules.order,
             "assemblers": na,
             "deliverers": nd,
             "construction_time": round(t - t0, 9),

@@ -29,14 +29,32 @@ class PartLedger:
         self.slot = np.full(self.total, -1, dtype=np.int32)
         self.slot_placed = np.zeros(self.total, dtype=bool)
         self.slot_type = self.part_type.copy()
+        # who has what, kept in step with `status`/`holder` (check() compares them): the
+        # worlds ask these at every round, a scan of every part each time was their hot spot
+        self._by_holder: dict[int, dict[int, int]] = {CARRIED: {}, HELD: {}}
+        self._stock = [int((self.part_type == k).sum()) for k in range(len(types))]
 
     def _find(self, status: int, holder: int) -> int | None:
+        if status in self._by_holder:
+            return self._by_holder[status].get(holder)
         hit = np.flatnonzero((self.status == status) & (self.holder == holder))
         return int(hit[0]) if hit.size else None
 
+    def _move(self, part: int, status: int, holder: int = -1) -> None:
+        """The one place a part changes status (and the index maps with it)."""
+        old, old_holder = int(self.status[part]), int(self.holder[part])
+        if old in self._by_holder:
+            del self._by_holder[old][old_holder]
+        elif old == DEPOT:
+            self._stock[self.part_type[part]] -= 1
+        if status in self._by_holder:
+            self._by_holder[status][holder] = part
+        elif status == DEPOT:
+            self._stock[self.part_type[part]] += 1
+        self.status[part], self.holder[part] = status, holder
+
     def stock(self) -> tuple[int, ...]:
-        in_depot = self.status == DEPOT
-        return tuple(int((in_depot & (self.part_type == k)).sum()) for k in range(len(self.types)))
+        return tuple(self._stock)
 
     def dispense(self, part_type: str, deliverer: int) -> int | None:
         if self._find(CARRIED, deliverer) is not None:
@@ -46,7 +64,7 @@ class PartLedger:
         if not hit.size:
             return None
         part = int(hit[0])
-        self.status[part], self.holder[part] = CARRIED, deliverer
+        self._move(part, CARRIED, deliverer)
         return part
 
     def dispense_part(self, part: int, deliverer: int) -> None:
@@ -55,18 +73,18 @@ class PartLedger:
             raise ConservationError(f"part {part} is not in the depot")
         if self._find(CARRIED, deliverer) is not None:
             raise ConservationError(f"deliverer{deliverer} already carries a part")
-        self.status[part], self.holder[part] = CARRIED, deliverer
+        self._move(part, CARRIED, deliverer)
 
     def restock(self, deliverer: int) -> int:
         part = self._need(CARRIED, deliverer)
-        self.status[part], self.holder[part] = DEPOT, -1
+        self._move(part, DEPOT)
         return part
 
     def hand_over(self, deliverer: int, assembler: int) -> int:
         part = self._need(CARRIED, deliverer)
         if self._find(HELD, assembler) is not None:
             raise ConservationError(f"assembler{assembler} already holds a part")
-        self.status[part], self.holder[part] = HELD, assembler
+        self._move(part, HELD, assembler)
         return part
 
     def place(self, assembler: int, slot: int) -> int:
@@ -75,7 +93,8 @@ class PartLedger:
             raise ConservationError(f"slot {slot} is already filled")
         if self.slot_type[slot] != self.part_type[part]:
             raise ConservationError(f"part {part} does not fit slot {slot}")
-        self.status[part], self.holder[part], self.slot[part] = PLACED, -1, slot
+        self._move(part, PLACED)
+        self.slot[part] = slot
         self.slot_placed[slot] = True
         return part
 
@@ -83,14 +102,11 @@ class PartLedger:
         """A failed robot takes what it carries or holds with it."""
         part = self._find(status, holder)
         if part is not None:
-            self.status[part], self.holder[part] = LOST, -1
+            self._move(part, LOST)
         return part
 
     def carried_type(self, deliverer: int) -> str | None:
-        carried = self.status == CARRIED
-        if not carried.any():
-            return None
-        part = self._find(CARRIED, deliverer)
+        part = self._by_holder[CARRIED].get(deliverer)
         return None if part is None else self.types[self.part_type[part]]
 
     def _need(self, status: int, holder: int) -> int:
@@ -126,3 +142,11 @@ class PartLedger:
             holders = self.holder[self.status == status]
             if len(set(holders.tolist())) != holders.size:
                 raise ConservationError(f"a robot has two parts ({STATUS_NAMES[status]})")
+            index = {int(self.holder[p]): int(p) for p in np.flatnonzero(self.status == status)}
+            if index != self._by_holder[status]:
+                raise ConservationError(f"the {STATUS_NAMES[status]} index disagrees with the "
+                                        "part statuses")
+        in_depot = self.status == DEPOT
+        if self._stock != [int((in_depot & (self.part_type == k)).sum())
+                           for k in range(len(self.types))]:
+            raise ConservationError("the depot stock count disagrees with the part statuses")

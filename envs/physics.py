@@ -140,6 +140,10 @@ class PhysicsConfig:
                 raise ConfigError(f"{name} must be positive, got {getattr(self, name)}")
         if self.settle_time < 0:
             raise ConfigError(f"settle_time must be >= 0, got {self.settle_time}")
+        if self.order not in ("auto", "connected"):
+            raise ConfigError(f"the physics world builds in connected order only (a part is "
+                              f"welded to the parts already built), got order {self.order!r}; "
+                              "choose auto or connected")
 
 
 @dataclass
@@ -203,7 +207,7 @@ class PhysicsWorld:
         self.progress = progress
         self.density = target_density(truss, 2)
         self.coverage = EqualMassCoverage(self.density, config.assemblers, CoverageParams())
-        self.rules = BuildRules(truss, config.order)
+        self.rules = BuildRules(truss, "connected")
         self.types = truss.part_types
         self.scene = build_scene(truss, config.assemblers, config.deliverers)
         self.model = self.scene.model
@@ -977,6 +981,7 @@ class PhysicsWorld:
             "structure": self.truss.name,
             "world": "physics",
             "policy": cfg.policy,
+            "order": self.rules.order,
             "assemblers": na,
             "deliverers": nd,
             "construction_time": round((finished_at if finished_at else now()), 6),

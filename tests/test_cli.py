@@ -323,7 +323,16 @@ BAD_FLAGS = {
     "policy": (["--policy", "nope"], "--policy"),
     "world": (["--world", "nope"], "--world"),
     "seed-negative": (["--seed", "-3"], "--seed"),
+    "order": (["--order", "upside-down"], "--order"),
 }
+
+
+def test_physics_refuses_free_order(tmp_path):
+    """Free order would leave a link with nothing built to weld it to."""
+    code, out, err = run_cli("build", "a-bridge-3d", "--world", "physics", "--order", "free",
+                             "--out", "run", "--json")
+    assert_refused(code, out, err, ["connected order only", "'free'", "auto or connected"])
+    assert listing(tmp_path) == []
 
 
 @pytest.mark.parametrize("case", sorted(BAD_FLAGS))

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import trussim
+from trussim.controllers.construction import BuildRules, resolve_order
 from trussim.envs.kinematic import KinematicConfig, KinematicWorld
 from trussim.envs.ledger import PLACED
 from trussim.errors import ConfigError
@@ -99,20 +100,36 @@ def test_bad_configuration_is_refused():
 
 @pytest.mark.slow
 def test_local_max_keeps_the_demand_balanced():
-    """Figs. 2-3: with the paper's Sec. III assumption (any slot of a region may be built:
-    order 'free'), Algorithm 1 keeps max_i |D_i - mean D| near its initial value and well
-    below the probabilistic policy's."""
+    """Figs. 2-3, with the issue's command and its defaults: the planar a-bridge is built in
+    the paper's Sec. III setting (order 'auto' means 'free' for a truss lying in the robots'
+    plane), and Algorithm 1 keeps max_i |D_i - mean D| within Theorem 2's bound plus one part
+    for every seed, at most half the probabilistic policy's on average."""
     n = 10
     bound = math.log(math.log(n)) / math.log(2)
-    local, prob, within = [], [], 0
+    local, prob = [], []
     for seed in range(10):
-        a = trussim.build("a-bridge", assemblers=n, deliverers=n, policy="local-max",
-                          order="free", seed=seed)
+        a = trussim.build("a-bridge", assemblers=n, deliverers=n, policy="local-max", seed=seed)
         b = trussim.build("a-bridge", assemblers=n, deliverers=n, policy="probabilistic",
-                          order="free", seed=seed)
-        assert a["completed"] and b["completed"]
-        within += a["max_demand_deviation"] <= max(a["initial_demand_deviation"], bound) + 1
+                          seed=seed)
+        assert a["completed"] and b["completed"] and a["order"] == b["order"] == "free"
+        assert a["parts_placed"] == a["parts_required"]
+        limit = max(a["initial_demand_deviation"], bound) + 1
+        assert a["max_demand_deviation"] <= limit, (seed, a["max_demand_deviation"], limit)
         local.append(a["max_demand_deviation"])
         prob.append(b["max_demand_deviation"])
-    assert np.mean(local) <= 0.5 * np.mean(prob)
-    assert within >= 9  # measured: 10 of 10; mean 3.24 against 6.83 for probabilistic
+    assert np.mean(local) <= 0.5 * np.mean(prob)  # measured: 3.24 against 6.79
+
+
+def test_auto_order_is_free_lying_down_and_connected_standing_up():
+    for name, order in (("a-bridge", "free"), ("m-bridge", "free"),
+                        ("a-bridge-3d", "connected"), ("m-bridge-3d", "connected")):
+        assert resolve_order(load_structure(name), "auto") == order
+        assert BuildRules(load_structure(name)).order == "connected"  # the rules' own default
+    truss = load_structure("a-bridge")
+    assert resolve_order(truss, "connected") == "connected"
+    with pytest.raises(ConfigError, match=r"build order 'upside-down'.*auto, connected, free"):
+        resolve_order(truss, "upside-down")
+    # the build reports the order it used
+    assert run(assemblers=2, deliverers=2).summary["order"] == "free"
+    assert run(assemblers=2, deliverers=2, order="connected").summary["order"] == "connected"
+    assert run("a-bridge-3d", assemblers=2, deliverers=2).summary["order"] == "connected"

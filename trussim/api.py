@@ -77,7 +77,7 @@ def partition(structure: str | os.PathLike | Truss, robots: int, *, seed: int = 
 def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
           world: str = "kinematic", assemblers: int = 4, deliverers: int = 4,
           assembly_time: float = 5.0, speed: float = 1.0, comm_range: float = 10.0,
-          policy: str = "local-max", order: str = "connected", dim: int = 2, seed: int = 0,
+          policy: str = "local-max", order: str = "auto", dim: int = 2, seed: int = 0,
           max_time: float | None = None, out: str | os.PathLike | None = None,
           progress: Callable[[float], None] | None = None) -> dict:
     """Build a structure and return its summary; with `out`, also write the run folder.
@@ -93,7 +93,8 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
             raise ConfigError(f"{name} must be an integer, got {value!r}")
     if world == "physics":
         return _build_physics(truss, assemblers=int(assemblers), deliverers=int(deliverers),
-                              comm_range=float(comm_range), policy=policy, order=order,
+                              comm_range=float(comm_range), policy=policy,
+                              order=order,
                               seed=seed, max_time=3600.0 if max_time is None else max_time,
                               out=out, progress=progress)
     if max_time is None:

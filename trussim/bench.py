@@ -11,8 +11,12 @@ import numpy as np
 from trussim.controllers.coverage import EqualMassCoverage
 from trussim.envs.coverage_run import coverage_round
 from trussim.envs.kinematic import KinematicConfig, KinematicWorld
+from trussim.envs.sweep import fig4_grid, run_sweep
 from trussim.models.density import target_density
 from trussim.models.truss import load_structure
+
+SWEEP_AIM_S = 120.0  # the Fig. 4 sweep, 10 seeds, on 2 cores (issue 2)
+SWEEP_WORKERS = 2
 
 
 def _best_of(fn: Callable[[], object], repeats: int) -> float:
@@ -69,9 +73,24 @@ def run(quick: bool = False, out=print) -> None:
     out(f"  10+10 T_a=20  {t_big:6.2f} s  (coverage {timing_big['coverage_wall_s']:.2f} s, "
         f"{timing_big['events']} events)  x{t_big / t_small:.2f} the 1+1 build")
     # the paper's Fig. 4 sweep: N_a in {1,2,4,10}, N_d/N_a in {1,2,4}, T_a in {1,5,20}
-    per_na = {}
-    for na in (1, 2, 4, 10):
-        per_na[na] = build_time(na, na, 5.0)[0]
-    estimate = 10 * 9 * sum(per_na.values())
-    out("paper Fig. 4 sweep estimate (36 configurations x 10 seeds, from one N_d = N_a, "
-        f"T_a = 5 build per N_a): {estimate:.0f} s on one core")
+    seeds = 1 if quick else 10
+    t = time.perf_counter()
+    points = run_sweep("a-bridge", seeds=range(seeds), workers=SWEEP_WORKERS)
+    t_sweep = time.perf_counter() - t
+    done = sum(p.completed for p in points)
+    whole = t_sweep * 10 / seeds
+    out(f"paper Fig. 4 sweep (36 configurations, {seeds} seed{'s' * (seeds > 1)}, "
+        f"{SWEEP_WORKERS} workers): {t_sweep:.1f} s, {done}/{len(points)} completed")
+    out(f"  10 seeds: {whole:.0f} s{' (estimated)' if quick else ''}  "
+        f"x{whole / SWEEP_AIM_S:.2f} the {SWEEP_AIM_S:.0f} s aim")
+    # the same builds one by one, each with its own coverage phase: what sharing it saves
+    t = time.perf_counter()
+    for na, nd, ta in fig4_grid():
+        if na == 10:
+            build_time(na, nd, ta)
+    t_alone = time.perf_counter() - t
+    t = time.perf_counter()
+    run_sweep("a-bridge", seeds=(0,), grid=[g for g in fig4_grid() if g[0] == 10], workers=1)
+    t_shared = time.perf_counter() - t
+    out(f"  N_a = 10, one seed, one core: {t_alone:.1f} s build by build, {t_shared:.1f} s "
+        f"sharing the coverage phase  x{t_alone / t_shared:.2f}")

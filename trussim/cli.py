@@ -93,8 +93,10 @@ def make_parser() -> argparse.ArgumentParser:
                        help="communication range (m)")
     build.add_argument("--policy", choices=("local-max", "probabilistic"),
                        default="local-max", help="how a deliverer picks its assembler")
-    build.add_argument("--order", choices=("connected", "free"), default="connected",
-                       help="build order: from the grounded nodes, or any slot (paper Sec. III)")
+    build.add_argument("--order", choices=("auto", "connected", "free"), default="auto",
+                       help="build order: connected (from the grounded nodes), free (any slot, "
+                            "paper Sec. III), auto (free for a structure lying in the robots' "
+                            "plane, connected for one that stands; physics: connected)")
     build.add_argument("--dim", type=int, choices=(2, 3), default=2,
                        help="2: ground robots, 3: free-flying robots (kinematic only)")
     build.add_argument("--seed", type=_seed, default=0, help="random seed")
