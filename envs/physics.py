@@ -101,6 +101,9 @@ CORRECTION_POS_TOL = 0.0015  # m, and ...
 CORRECTION_AXIS_TOL = 1.0  # deg: a correction's IK result good enough to use
 SCREEN_IK_ITERS = 60  # per IK attempt when screening a place to stand for reach
 PLACE_TRIES = 12  # corrections of a reach before the assembler works from another place
+CORRECTION_LIMIT = 0.03  # m: a part farther than this from its slot after a reach (or an IK
+# that cannot get it nearer) is out of reach from where the robot stands, not an arm's sag:
+# correcting the target by such an error ran away by metres, 12 tries of seconds each
 STAND_TRIES = 5  # places an assembler tries before the placement is a fault
 DOCK_RETRIES = 3  # docks into one dispenser before a deliverer asks for another part
 SHUN_TIME = 60.0  # s a part is left alone after a dock into its dispenser failed
@@ -358,6 +361,7 @@ class PhysicsWorld:
         weld_log: list[tuple] = []
         last_progress = 0.0
         reason = None
+        tally = {"reach_corrections": 0, "stand_changes": 0}  # how placements went
         finished_at = None
         settle_start = None  # every part's position SETTLE_DELAY after the last placement
         record_every = max(1, round(1.0 / (cfg.record_rate * CONTROL_DT)))
@@ -441,6 +445,21 @@ class PhysicsWorld:
                                                    clearance=STRUCTURE_CLEARANCE)
                 best = np.array(ap.base_pose)
             return best
+
+        def other_stand(i: int, p, miss: float, angle: float | None) -> str | None:
+            """Assembler i cannot bring its part into the gate from here: lift the arm clear
+            and work from the next place (the floor or the structure may be in the way);
+            after STAND_TRIES places, the fault that ends the run."""
+            if p.stands - p.blocked + 1 >= STAND_TRIES:
+                how = f"{1e3 * miss:.1f} mm" + ("" if angle is None else f", {angle:.1f} deg")
+                return (f"placement failed: assembler{i} could not bring "
+                        f"{self.slot_keys[p.slot]} within the gate ({how}) from "
+                        f"{STAND_TRIES} places")
+            p.stands += 1
+            tally["stand_changes"] += 1
+            arm_goal[i] = home_arm[i]
+            p.stage = "restand"
+            return None
 
         def meet_pose(j: int, i: int) -> np.ndarray:
             """Where deliverer j waits for assembler i: on the side away from the structure,
@@ -771,8 +790,11 @@ class PhysicsWorld:
                     is_link = len(self.truss.slots[p.slot].nodes) == 2
                     if p.stage == "reach":
                         p.target = designed.pos.copy()
-                        arm_goal[i] = self._reach(i, p.target, designed, is_link, q9, p.part)
+                        arm_goal[i], ik_err = self._reach(i, p.target, designed, is_link, q9,
+                                                          p.part)
                         p.stage = "align"
+                        if ik_err > CORRECTION_LIMIT:
+                            reason = reason or other_stand(i, p, ik_err, None)
                     elif p.stage == "align" and ready(i):
                         now_pose = self.part_pose(p.part)
                         gate = self._gate(now_pose, designed, is_link)
@@ -799,28 +821,23 @@ class PhysicsWorld:
                             p.stage = "retract"
                         else:
                             p.tries += 1
-                            if p.tries > PLACE_TRIES * (1 + p.stands - p.blocked):
-                                if p.stands - p.blocked + 1 >= STAND_TRIES:
-                                    reason = (f"placement failed: assembler{i} could not "
-                                              f"bring {self.slot_keys[p.slot]} within the "
-                                              f"gate ({1e3 * gate.position_error:.1f} mm, "
-                                              f"{gate.angle_error:.1f} deg) from "
-                                              f"{STAND_TRIES} places")
-                                else:
-                                    # from here the arm cannot get there (the floor, say):
-                                    # lift it clear and work from the next place
-                                    p.stands += 1
-                                    arm_goal[i] = home_arm[i]
-                                    p.stage = "restand"
+                            miss = float(np.linalg.norm(designed.pos - now_pose.pos))
+                            if (miss > CORRECTION_LIMIT
+                                    or p.tries > PLACE_TRIES * (1 + p.stands - p.blocked)):
+                                reason = reason or other_stand(i, p, gate.position_error,
+                                                               gate.angle_error)
                             else:
                                 # correct the reach by the measured error of the part, from
                                 # the joint targets that gave it (a warm start a few mm
                                 # away: a few IK iterations, and the arm's sag under the
                                 # load stays the same offset, so corrections converge)
                                 p.target = p.target + (designed.pos - now_pose.pos)
+                                tally["reach_corrections"] += 1
                                 warm = np.concatenate([bases[i], arm_goal[i]])
-                                arm_goal[i] = self._reach(i, p.target, designed, is_link, q9,
-                                                          p.part, warm)
+                                arm_goal[i], ik_err = self._reach(i, p.target, designed,
+                                                                  is_link, q9, p.part, warm)
+                                if ik_err > CORRECTION_LIMIT:
+                                    reason = reason or other_stand(i, p, ik_err, None)
                     elif p.stage == "restand":
                         if ready(i):
                             skip = p.stands % STAND_TRIES
@@ -1002,6 +1019,7 @@ class PhysicsWorld:
             "max_placement_gate_error_mm": round(1e3 * max((e[0] for e in placement_errors),
                                                            default=0.0), 4),
             "settle_movement_mm": None if settle_move is None else round(1e3 * settle_move, 4),
+            **tally,
             "simulated_time": round(now(), 6),
             "physics_steps": sim_steps,
         }
@@ -1024,11 +1042,11 @@ class PhysicsWorld:
 
     def _reach(self, i: int, target: np.ndarray, designed: Pose, is_link: bool,
                q9: np.ndarray, part: int | None = None, warm: np.ndarray | None = None
-               ) -> np.ndarray:
-        """Arm targets that bring the held part's axis along the designed one: the IK aligns
-        the part's own axis as the hand holds it (a grasp is gated on position only). With
-        `warm` (the last targets), a short solve from there first, the full one from q9 only
-        if that does not converge."""
+               ) -> tuple[np.ndarray, float]:
+        """Arm targets that bring the held part's axis along the designed one, and the IK's
+        position error (m): the IK aligns the part's own axis as the hand holds it (a grasp
+        is gated on position only). With `warm` (the last targets), a short solve from there
+        first, the full one from q9 only if that does not converge."""
         axis = designed.axis(0) if is_link else None
         site_axis = None
         if is_link and part is not None:
@@ -1040,8 +1058,9 @@ class PhysicsWorld:
             # scratch, with its restarts, costs tens of times more
             if sol.converged or (sol.position_error < CORRECTION_POS_TOL
                                  and sol.axis_error_deg < CORRECTION_AXIS_TOL):
-                return sol.q_targets
-        return self.ik[i].solve(target, axis, q9, site_axis=site_axis).q_targets
+                return sol.q_targets, sol.position_error
+        sol = self.ik[i].solve(target, axis, q9, site_axis=site_axis)
+        return sol.q_targets, sol.position_error
 
     def _stand_candidates(self, target: np.ndarray) -> list[np.ndarray]:
         """Base positions to try for a target: on the footprint's margin in front of or

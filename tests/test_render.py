@@ -314,10 +314,6 @@ def test_weld_log_format_matches_per_frame_weld_data(physics_run, tmp_path):
 
 def test_real_physics_run_folder(tmp_path):
     """A run folder written by the physics world itself (a short, unfinished build)."""
-    from trussim.api import WORLDS
-
-    if "physics" not in WORLDS:
-        pytest.skip("no physics world yet")
     run = tmp_path / "run"
     trussim.build(parse_structure(square()), world="physics", assemblers=2, deliverers=2,
                   max_time=30.0, out=run)
@@ -527,11 +523,10 @@ def test_kinematic_runs_refuse_3d_cameras(kinematic_run, tmp_path):
     assert files(tmp_path) == []
 
 
-def test_cli_mounted_in_trussim(physics_run, tmp_path):
+def test_cli_mounted_in_trussim(tmp_path):
     from trussim import cli as trussim_cli
 
-    if "render" not in getattr(trussim_cli, "COMMANDS", {}):
-        pytest.skip("trussim/cli.py does not mount render yet")
     code = trussim_cli.main(["render", str(tmp_path / "nope"), "--out", str(tmp_path / "v.mp4")])
-    assert code == 2
+    assert code == 2  # a missing run folder is bad input, answered by the mounted command
+    assert "render" in trussim_cli.COMMANDS
     assert files(tmp_path) == []

@@ -542,7 +542,6 @@ def test_draw_structure_failure_keeps_old_file(
 
 def test_docs_pictures_exist() -> None:
     docs = Path(__file__).resolve().parent.parent / "docs" / "structures"
-    if not docs.is_dir():
-        pytest.skip("no docs/structures folder in this checkout")
+    assert docs.is_dir(), "the README's structure pictures are in docs/structures"
     for name in BUILTINS:
         assert (docs / f"{name}.png").stat().st_size > 10_000
