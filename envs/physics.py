@@ -101,13 +101,18 @@ CORRECTION_POS_TOL = 0.0015  # m, and ...
 CORRECTION_AXIS_TOL = 1.0  # deg: a correction's IK result good enough to use
 SCREEN_IK_ITERS = 60  # per IK attempt when screening a place to stand for reach
 PLACE_TRIES = 12  # corrections of a reach before the assembler works from another place
-CORRECTION_LIMIT = 0.03  # m: a part farther than this from its slot after a reach (or an IK
-# that cannot get it nearer) is out of reach from where the robot stands, not an arm's sag:
-# correcting the target by such an error ran away by metres, 12 tries of seconds each
+# Correcting a reach by the measured miss, unbounded, ran away by metres for a part out of
+# reach (12 tries of seconds each, each failing warm IK falling back to a full solve); at 3 cm
+# a hub pressed in among its links late in the build ran out of places to stand (42 mm).
+MISS_LIMIT = 0.10  # m: a part this far from its slot after a reach is out of reach from here
+CORRECTION_MAX = 0.05  # m: the farthest a corrected target moves from the designed pose
+IK_REACH_LIMIT = 0.03  # m: an IK that cannot get the hand nearer its target: out of reach
 STAND_TRIES = 5  # places an assembler tries before the placement is a fault
 DOCK_RETRIES = 3  # docks into one dispenser before a deliverer asks for another part
 SHUN_TIME = 60.0  # s a part is left alone after a dock into its dispenser failed
 STUCK_TIME = 6.0  # s without 5 cm of progress before a base steps aside
+SIDE_STEP = 0.8  # m: how far a stuck base steps aside, times the steps in a row ...
+SIDE_STEP_GROWTH = 4  # ... up to this many
 DEPOT_DEPTH = 0.5  # m from a depot wall's mid-plane to the outer edge of its resting parts
 DOCK_SEPARATION = 0.9  # m between the docks of two deliverers at the depot at once
 DOCK_TIMEOUT = 6.0  # s for the last 0.7 m into a dock before backing out and retrying
@@ -332,6 +337,7 @@ class PhysicsWorld:
         cmd_done_at: list[float | None] = [0.0] * na  # when each arm command reached its goal
         home_arm = [np.array(r.names.home_arm_qpos, dtype=float) for r in A]
         a_goal: list = [None] * na
+        a_goal_slot: list[int | None] = [None] * na  # the slot an approach goal is for
         d_goal: list = [None] * nd
         a_held: list = [None] * na
         a_received: list = [None] * na
@@ -342,6 +348,7 @@ class PhysicsWorld:
         a_cmds_last: list[Command] = []
         last_good: list = [d.qpos.copy(), float(d.time)]  # the state before each step
         stuck_since = [0.0] * len(robots)
+        side_steps = [0] * len(robots)  # steps aside in a row without reaching the goal
         stuck_at = [self.base_pose(r)[:2] for r in robots]
         jam_rng = self.rng.spawn(1)[0]
         d_cmds_last: list[Command] = []
@@ -551,7 +558,13 @@ class PhysicsWorld:
             for i, agent in enumerate(assemblers if decide else ()):
                 near = [broadcasts[j] for j in np.flatnonzero(hears_a[i]) if j != i]
                 busy = proc[i] is not None
-                arrived = a_goal[i] is None or (nav[i].done(bases[i]) and not busy)
+                # arrived at the place to stand for this very goal: until the world has
+                # pointed the base there (not while a grasp still retracts), the pose it
+                # holds is an older one (a part was once placed from the waiting pose,
+                # facing away, and the assembler had to go round to another place). No
+                # navigation at all (its place was blocked) lets the placement find one.
+                serving = nav[i].key is None or nav[i].key[:2] == ("slot", a_goal_slot[i])
+                arrived = a_goal[i] is None or (serving and nav[i].done(bases[i]) and not busy)
                 obs = AssemblerObservation(
                     id=i, time=t, position=a_xy[i].copy(), goal=a_goal[i], arrived=arrived,
                     held=a_held[i], received_from=a_received[i], placed_slot=a_placed[i],
@@ -584,6 +597,7 @@ class PhysicsWorld:
             # -- commands to bodies ---------------------------------------------------------------
             for i, c in enumerate(a_cmds):
                 a_goal[i] = None if c.goal is None else np.asarray(c.goal, dtype=float)
+                a_goal_slot[i] = int(c.target) if c.action == "approach" else None
                 if proc[i] is not None:
                     continue
                 if c.action == "approach":
@@ -594,6 +608,9 @@ class PhysicsWorld:
                 elif c.action == "place" and held_part[i] >= 0 and nav[i].done(bases[i]):
                     proc[i] = _Procedure("place", "reach", part=held_part[i],
                                          slot=int(c.target), started=t)
+                    event("assembling", robot=f"assembler{i}", part=held_part[i],
+                          slot=self.slot_keys[int(c.target)],
+                          base=[round(float(v), 4) for v in bases[i]])
                 elif c.goal is None:
                     set_nav(i, ("hold", hold_rev[i]), hold[i])
             for j, c in enumerate(d_cmds):
@@ -793,7 +810,7 @@ class PhysicsWorld:
                         arm_goal[i], ik_err = self._reach(i, p.target, designed, is_link, q9,
                                                           p.part)
                         p.stage = "align"
-                        if ik_err > CORRECTION_LIMIT:
+                        if ik_err > IK_REACH_LIMIT:
                             reason = reason or other_stand(i, p, ik_err, None)
                     elif p.stage == "align" and ready(i):
                         now_pose = self.part_pose(p.part)
@@ -822,7 +839,7 @@ class PhysicsWorld:
                         else:
                             p.tries += 1
                             miss = float(np.linalg.norm(designed.pos - now_pose.pos))
-                            if (miss > CORRECTION_LIMIT
+                            if (miss > MISS_LIMIT
                                     or p.tries > PLACE_TRIES * (1 + p.stands - p.blocked)):
                                 reason = reason or other_stand(i, p, gate.position_error,
                                                                gate.angle_error)
@@ -831,12 +848,16 @@ class PhysicsWorld:
                                 # the joint targets that gave it (a warm start a few mm
                                 # away: a few IK iterations, and the arm's sag under the
                                 # load stays the same offset, so corrections converge)
-                                p.target = p.target + (designed.pos - now_pose.pos)
+                                offset = p.target + (designed.pos - now_pose.pos) - designed.pos
+                                norm = float(np.linalg.norm(offset))
+                                if norm > CORRECTION_MAX:
+                                    offset *= CORRECTION_MAX / norm
+                                p.target = designed.pos + offset
                                 tally["reach_corrections"] += 1
                                 warm = np.concatenate([bases[i], arm_goal[i]])
                                 arm_goal[i], ik_err = self._reach(i, p.target, designed,
                                                                   is_link, q9, p.part, warm)
-                                if ik_err > CORRECTION_LIMIT:
+                                if ik_err > IK_REACH_LIMIT:
                                     reason = reason or other_stand(i, p, ik_err, None)
                     elif p.stage == "restand":
                         if ready(i):
@@ -865,6 +886,7 @@ class PhysicsWorld:
                                       or (proc[k] is not None and not restanding))
                 if n.pose is None or n.done(bases[k]) or n.precise or holding:
                     stuck_since[k], stuck_at[k] = t, bases[k][:2].copy()
+                    side_steps[k] = 0
                     continue
                 if np.linalg.norm(bases[k][:2] - stuck_at[k]) > 0.05:
                     stuck_since[k], stuck_at[k] = t, bases[k][:2].copy()
@@ -882,8 +904,13 @@ class PhysicsWorld:
                         nav[k] = _Nav()
                     stuck_since[k], stuck_at[k] = t, bases[k][:2].copy()
                 elif t - stuck_since[k] > STUCK_TIME:
+                    # farther each time in a row: in a knot of robots a short step lands
+                    # in the knot again (three deliverers and a waiting assembler once
+                    # stayed jammed behind the bridge until the stall timeout)
+                    side_steps[k] += 1
+                    reach = SIDE_STEP * min(side_steps[k], SIDE_STEP_GROWTH)
                     angle = float(jam_rng.uniform(0.0, 2.0 * math.pi))
-                    side = bases[k][:2] + 0.8 * np.array([math.cos(angle), math.sin(angle)])
+                    side = bases[k][:2] + reach * np.array([math.cos(angle), math.sin(angle)])
                     for box in self.obstacles:
                         side = box.push_out(side)
                     n.path = [side, *plan_path(side, n.pose[:2], self.obstacles)]

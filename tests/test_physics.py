@@ -91,6 +91,25 @@ def test_events_respect_the_gates(build):
         json.loads((out / "final_pose.json").read_text()))
 
 
+def test_assembly_starts_where_the_base_faces_its_slot(build):
+    """Every placement starts at a place to stand chosen for its slot: the slot lies ahead of
+    the base, within arm's reach. (Once an assembler started from where it had waited for
+    the part, facing away, when its agent decided in the tick before the world pointed the
+    base at the new place.)"""
+    out, _, _ = build
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    final = json.loads((out / "final_pose.json").read_text())
+    starts = [e for e in events if e["event"] == "assembling"]
+    assert len(starts) >= 29
+    for e in starts:
+        x, y, yaw = e["base"]
+        slot = np.array(final[e["slot"]]["designed_position"][:2])
+        ahead = slot - (x, y)
+        heading = np.array([math.cos(yaw), math.sin(yaw)])
+        assert ahead @ heading > 0.5 * np.linalg.norm(ahead), e  # within 60 deg of ahead
+        assert np.linalg.norm(ahead) < 1.5, e
+
+
 def test_parts_move_only_as_fast_as_robots_carry_them(build):
     out, _, _ = build
     states = np.load(out / "states.npz")
