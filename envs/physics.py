@@ -698,6 +698,13 @@ class PhysicsWorld:
                         if np.linalg.norm(bases[k][:2] - staging[:2]) > STAGING_PASS + 0.15:
                             p.tries += 1  # pushed off: go round to the staging pose again
                             p.stage = "staging"
+                            if p.kind == "pickup" and p.tries > DOCK_RETRIES:
+                                # kept off its dispenser (two deliverers once stood each on
+                                # the other's staging pose, 22 tries each): another part
+                                reserved.discard(p.part)
+                                shunned[p.part] = now() + SHUN_TIME
+                                proc[k] = None
+                                continue
                         elif nav[k].done(bases[k]):
                             p.stage = "dock"
                             p.started = now()
