@@ -10,6 +10,7 @@ and executes Commands.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass, field
@@ -147,8 +148,7 @@ class KinematicWorld:
         Generator: a sweep runs it once for every build that shares the assemblers, the
         structure, the seed and the communication range, and hands it to `run`."""
         cfg = self.config
-        rng = np.random.Generator(type(self.rng.bit_generator)())
-        rng.bit_generator.state = self.rng.bit_generator.state
+        rng = copy.deepcopy(self.rng)
         initial = initial_deployment(self.density.site, self.depot, cfg.assemblers, rng)
         return run_coverage(self.coverage, initial, comm_range=cfg.comm_range,
                             max_steps=cfg.coverage_steps)

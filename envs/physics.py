@@ -468,6 +468,20 @@ class PhysicsWorld:
             p.stage = "restand"
             return None
 
+        def leave_part(k: int, p) -> None:
+            """Deliverer k gives up picking up p's part: the part is left alone for a while
+            and the deliverer asks the depot for another of the same type."""
+            reserved.discard(p.part)
+            shunned[p.part] = now() + SHUN_TIME
+            proc[k] = None
+
+        def aim(i: int, p, designed: Pose, is_link: bool, q9: np.ndarray,
+                warm: np.ndarray | None = None) -> str | None:
+            """Point assembler i's arm at p.target; an IK that cannot get there sends it to
+            its next place (see other_stand, whose fault it returns)."""
+            arm_goal[i], ik_err = self._reach(i, p.target, designed, is_link, q9, p.part, warm)
+            return other_stand(i, p, ik_err, None) if ik_err > IK_REACH_LIMIT else None
+
         def meet_pose(j: int, i: int) -> np.ndarray:
             """Where deliverer j waits for assembler i: on the side away from the structure,
             at the first of a fan of places that no other deliverer is heading for."""
@@ -701,9 +715,7 @@ class PhysicsWorld:
                             if p.kind == "pickup" and p.tries > DOCK_RETRIES:
                                 # kept off its dispenser (two deliverers once stood each on
                                 # the other's staging pose, 22 tries each): another part
-                                reserved.discard(p.part)
-                                shunned[p.part] = now() + SHUN_TIME
-                                proc[k] = None
+                                leave_part(k, p)
                                 continue
                         elif nav[k].done(bases[k]):
                             p.stage = "dock"
@@ -715,11 +727,8 @@ class PhysicsWorld:
                             p.stage = "staging"
                             nav[k] = _Nav()
                             if p.kind == "pickup" and p.tries > DOCK_RETRIES:
-                                # this dispenser will not let it in: leave the part for a
-                                # while and ask the depot for another of the same type
-                                reserved.discard(p.part)
-                                shunned[p.part] = now() + SHUN_TIME
-                                proc[k] = None
+                                # this dispenser will not let it in
+                                leave_part(k, p)
                             # nothing more this tick: the cleared navigation would read as
                             # "arrived", and a return would let go of its part where it is
                             continue
@@ -814,11 +823,8 @@ class PhysicsWorld:
                     is_link = len(self.truss.slots[p.slot].nodes) == 2
                     if p.stage == "reach":
                         p.target = designed.pos.copy()
-                        arm_goal[i], ik_err = self._reach(i, p.target, designed, is_link, q9,
-                                                          p.part)
                         p.stage = "align"
-                        if ik_err > IK_REACH_LIMIT:
-                            reason = reason or other_stand(i, p, ik_err, None)
+                        reason = reason or aim(i, p, designed, is_link, q9)
                     elif p.stage == "align" and ready(i):
                         now_pose = self.part_pose(p.part)
                         gate = self._gate(now_pose, designed, is_link)
@@ -855,17 +861,15 @@ class PhysicsWorld:
                                 # the joint targets that gave it (a warm start a few mm
                                 # away: a few IK iterations, and the arm's sag under the
                                 # load stays the same offset, so corrections converge)
-                                offset = p.target + (designed.pos - now_pose.pos) - designed.pos
+                                corrected = p.target + (designed.pos - now_pose.pos)
+                                offset = corrected - designed.pos
                                 norm = float(np.linalg.norm(offset))
                                 if norm > CORRECTION_MAX:
                                     offset *= CORRECTION_MAX / norm
                                 p.target = designed.pos + offset
                                 tally["reach_corrections"] += 1
                                 warm = np.concatenate([bases[i], arm_goal[i]])
-                                arm_goal[i], ik_err = self._reach(i, p.target, designed,
-                                                                  is_link, q9, p.part, warm)
-                                if ik_err > IK_REACH_LIMIT:
-                                    reason = reason or other_stand(i, p, ik_err, None)
+                                reason = reason or aim(i, p, designed, is_link, q9, warm)
                     elif p.stage == "restand":
                         if ready(i):
                             skip = p.stands % STAND_TRIES
