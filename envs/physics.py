@@ -42,6 +42,7 @@ from trussim.controllers.messages import (
 from trussim.controllers.navigation import Box, DriveParams, drive_command, plan_path, wrap
 from trussim.envs.coverage_run import CoverageRun, initial_deployment, run_coverage
 from trussim.envs.ledger import DEPOT, PartLedger
+from trussim.envs.states import StateRecorder, Switch
 from trussim.envs.trace import algorithm_row, demand_deviation
 from trussim.envs.welds import WeldPool, grasp_gate, placement_gate
 from trussim.errors import ConfigError
@@ -198,6 +199,9 @@ class PhysicsResult:
     events: list[dict]
     trace: dict[str, np.ndarray]
     states: dict[str, np.ndarray]
+    """states.npz (:mod:`trussim.envs.states`)"""
+    scene_mjb: bytes
+    """The model as the first step saw it: the run folder's scene.mjb"""
     final_pose: dict
     timing: dict
     coverage: CoverageRun
@@ -364,8 +368,6 @@ class PhysicsWorld:
         rows: list[dict] = []
         deviations: list[float] = []
         placement_errors: list[tuple[float, float]] = []
-        ctrl_log: list[np.ndarray] = []
-        weld_log: list[tuple] = []
         last_progress = 0.0
         reason = None
         tally = {"reach_corrections": 0, "stand_changes": 0}  # how placements went
@@ -401,8 +403,7 @@ class PhysicsWorld:
             return demand_deviation(assemblers)
 
         def weld(kind: str, eq: int) -> None:
-            weld_log.append((tick, kind, eq, int(m.eq_obj1id[eq]), int(m.eq_obj2id[eq]),
-                             m.eq_data[eq].copy()))
+            recorder.weld(tick, Switch(kind), eq)
 
         def set_nav(k: int, key: tuple, pose, precise: bool = False, tol: float | None = None,
                     yaw_tol: float | None = None) -> None:
@@ -548,6 +549,8 @@ class PhysicsWorld:
         W = mujoco.mjtWarning
         bad_state = [d.warning[w] for w in (W.mjWARN_BADQPOS, W.mjWARN_BADQVEL, W.mjWARN_BADQACC)]
         last_xy = np.array([self.base_pose(r)[:2] for r in D])
+        # the model and state the first step sees: a run folder replays from them alone
+        recorder = StateRecorder(m, d, PHYSICS_SUBSTEPS)
         while True:
             t = now()
             base_array = d.qpos[base_adr]
@@ -834,9 +837,8 @@ class PhysicsWorld:
                             weld("release", hand_weld[i])
                             self.ledger.place(i, p.slot)
                             self._solidify(p.part)
-                            weld_log.append((tick, "solidify", self.scene.parts[
-                                self.slot_keys[p.part]].geom_id, -1, -1,
-                                np.zeros(self.model.eq_data.shape[1])))
+                            recorder.solidify(
+                                tick, self.scene.parts[self.slot_keys[p.part]].geom_id)
                             placement_errors.append((gate.position_error, gate.angle_error))
                             event("placed", robot=f"assembler{i}", part=p.part,
                                   slot=self.slot_keys[p.slot],
@@ -963,7 +965,7 @@ class PhysicsWorld:
                     cmd_done_at[i] = now()
                 for a_id, val in zip(r.actuator_ids[3:9], arm_cmd[i], strict=True):
                     d.ctrl[a_id] = val
-            ctrl_log.append(d.ctrl.copy())
+            recorder.control(d.ctrl)
 
             if tick % record_every == 0:
                 parts_xyz = d.xpos[part_bodies]
@@ -972,6 +974,7 @@ class PhysicsWorld:
                     max_ee_speed = max(max_ee_speed, moving / (record_every * CONTROL_DT))
                 prev_parts = parts_xyz
                 rows.append(self._row(assemblers, deliverers, centres, H))
+                recorder.frame(tick, d)
             # the state before the tick is kept: after a bad acceleration MuJoCo resets it
             np.copyto(last_good[0], d.qpos)
             last_good[1] = d.time
@@ -1019,6 +1022,7 @@ class PhysicsWorld:
             mujoco.mj_kinematics(m, probe)
             self.data = probe
         rows.append(self._row(assemblers, deliverers, centres, H))
+        recorder.frame(tick, self.data)
         wall = time.perf_counter() - wall0
         if not faulted:
             mujoco.mj_forward(m, d)
@@ -1068,9 +1072,8 @@ class PhysicsWorld:
         trace["coverage_positions"] = coverage.positions
         trace["coverage_masses"] = coverage.masses
         trace["coverage_cost"] = coverage.cost
-        states = self._states(rows, ctrl_log, weld_log)
-        return PhysicsResult(summary, events, trace, states, final_pose, timing, coverage,
-                             self.scene)
+        return PhysicsResult(summary, events, trace, recorder.arrays(), recorder.scene_mjb,
+                             final_pose, timing, coverage, self.scene)
 
     # -- helpers -------------------------------------------------------------------------------
     def slot_target(self, slot: int) -> tuple[np.ndarray, np.ndarray | None]:
@@ -1207,40 +1210,8 @@ class PhysicsWorld:
     def _row(self, assemblers, deliverers, centres, H) -> dict:
         d = self.data
         positions = np.array([self.base_pose(r)[:2] for r in self.scene.robot_indices])
-        return {
-            **algorithm_row(float(d.time), positions, assemblers, deliverers, centres, H,
-                            self.ledger),
-            "qpos": d.qpos.astype(np.float32).copy(),
-            "eq_active": d.eq_active.astype(bool).copy(),
-            "eq_obj1id": self.model.eq_obj1id.astype(np.int32).copy(),
-            "eq_obj2id": self.model.eq_obj2id.astype(np.int32).copy(),
-        }
-
-    def _states(self, rows, ctrl_log, weld_log) -> dict[str, np.ndarray]:
-        """states.npz: per frame (record_rate Hz) qpos and weld switches; weld data as a log
-        (eq_data only changes when a weld is made: `weld_*` rows, one per switch); the
-        controls at 50 Hz for an exact replay without controllers."""
-        out = {
-            "t": np.array([r["t"] for r in rows]),
-            "qpos": np.array([r["qpos"] for r in rows]),
-            "eq_active": np.array([r["eq_active"] for r in rows]),
-            "eq_obj1id": np.array([r["eq_obj1id"] for r in rows]),
-            "eq_obj2id": np.array([r["eq_obj2id"] for r in rows]),
-            "robot_states": np.array([r["states"] for r in rows]),
-            "centres": np.array([r["centres"] for r in rows]),
-            "part_status": np.array([r["part_status"] for r in rows]),
-            "parts_placed": np.array([int(r["slot_placed"].sum()) for r in rows]),
-            "ctrl": np.array(ctrl_log, dtype=np.float64),
-            "weld_tick": np.array([w[0] for w in weld_log], dtype=np.int64),
-            "weld_kind": np.array([w[1] for w in weld_log]),
-            "weld_id": np.array([w[2] for w in weld_log], dtype=np.int64),
-            "weld_obj1": np.array([w[3] for w in weld_log], dtype=np.int64),
-            "weld_obj2": np.array([w[4] for w in weld_log], dtype=np.int64),
-            "weld_data": np.array([w[5] for w in weld_log]).reshape(
-                -1, self.model.eq_data.shape[1]),
-            "eq_data_initial": self.scene.model.eq_data.copy(),
-        }
-        return out
+        return algorithm_row(float(d.time), positions, assemblers, deliverers, centres, H,
+                             self.ledger)
 
     def _final_pose(self) -> tuple[dict, float, float]:
         out = {}
@@ -1249,7 +1220,8 @@ class PhysicsWorld:
             key = s.key
             designed = self.scene.designed_pose(key)
             entry = {"designed_position": designed.pos.tolist(),
-                     "designed_quaternion": designed.quat.tolist(), "placed": False}
+                     "designed_quaternion": designed.quat.tolist(), "placed": False,
+                     "type": s.part_type}
             hit = np.flatnonzero(self.ledger.slot == k)
             if hit.size:
                 part = int(hit[0])

@@ -6,6 +6,7 @@ import numpy as np
 
 from trussim.controllers.messages import ASSEMBLER_CODES, DELIVERER_CODES
 from trussim.envs.ledger import PartLedger
+from trussim.envs.npzfile import write_npz
 
 
 def demand_deviation(assemblers) -> float:
@@ -31,3 +32,8 @@ def algorithm_row(t: float, positions: np.ndarray, assemblers, deliverers,
         "part_status": ledger.status.copy(),
         "slot_placed": ledger.slot_placed.copy(),
     }
+
+
+def write_trace(arrays: dict[str, np.ndarray], path) -> None:
+    """trace.npz, compressed, in a fixed entry order (equal runs, equal bytes)."""
+    write_npz(path, {k: arrays[k] for k in sorted(arrays)})

@@ -28,6 +28,8 @@ def synthetic_run(folder: Path, structure: str = "a-bridge-3d", assemblers: int 
     """A physics-format run folder whose robots drive circles while the structure appears
     part by part at its designed poses (for benchmarks and looking at overlays)."""
 
+    from trussim.envs.states import StateRecorder, write_states
+    from trussim.envs.trace import write_trace
     from trussim.models.scene import build_scene
     from trussim.models.truss import load_structure
 
@@ -36,6 +38,7 @@ def synthetic_run(folder: Path, structure: str = "a-bridge-3d", assemblers: int 
     folder.mkdir(parents=True, exist_ok=True)
     scene.save(folder / "scene.mjb")
     m, d = scene.model, scene.make_data()
+    recorder = StateRecorder(m, d, substeps=1)
     home = d.qpos.copy()
     keys = [s.key for s in truss.slots]
     n = round(seconds * hz) + 1
@@ -61,15 +64,20 @@ def synthetic_run(folder: Path, structure: str = "a-bridge-3d", assemblers: int 
             q[part.qpos_adr:part.qpos_adr + 3] = pose.pos
             q[part.qpos_adr + 3:part.qpos_adr + 7] = pose.quat
             status[j] = 3
+        d.qpos[:] = q
+        recorder.frame(k, d)
+        recorder.control(d.ctrl)
         rows.append({
-            "t": t, "qpos": q, "eq_active": np.zeros(m.neq, dtype=bool),
-            "eq_obj1id": m.eq_obj1id.copy(), "eq_obj2id": m.eq_obj2id.copy(),
-            "eq_data": m.eq_data.copy(),
-            "robot_states": np.array([a_codes[(k // 10 + i) % 4] for i in range(assemblers)]
-                                     + [d_codes[(k // 10 + i) % 4] for i in range(deliverers)]),
+            "t": t,
+            "positions": np.array([[q[r.base_qpos_adr[0]], q[r.base_qpos_adr[1]]]
+                                   for r in scene.robot_indices]),
+            "states": np.array([a_codes[(k // 10 + i) % 4] for i in range(assemblers)]
+                               + [d_codes[(k // 10 + i) % 4] for i in range(deliverers)]),
             "centres": centres + 0.2 * math.sin(t), "part_status": status,
-            "parts_placed": placed})
-    np.savez(folder / "states.npz", **{key: np.array([r[key] for r in rows]) for key in rows[0]})
+            "slot_placed": status == 3})
+    write_states(recorder.arrays(), folder / "states.npz")
+    write_trace({key: np.array([r[key] for r in rows]) for key in rows[0]},
+                folder / "trace.npz")
     (folder / "summary.json").write_text(json.dumps(
         {"structure": truss.name, "world": "physics", "parts_required": len(keys)}))
     (folder / "run.json").write_text(json.dumps(

@@ -21,6 +21,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from trussim.envs.states import check_model, weld_state
 from trussim.errors import ConfigError
 from trussim.models.density import target_density
 from trussim.render.caption import Captioner
@@ -121,12 +122,8 @@ class PhysicsReplay:
         model = load_model(run.scene_path)
         states = run.states()
         where = run.path / "states.npz"
-        if states.qpos.shape[1] != model.nq:
-            raise ConfigError(f"{where}: qpos has {states.qpos.shape[1]} columns but "
-                              f"{run.scene_path.name} has nq = {model.nq}")
-        if states.welds is not None and states.welds.neq != model.neq:
-            raise ConfigError(f"{where}: weld arrays have {states.welds.neq} columns but the "
-                              f"model has neq = {model.neq}")
+        check_model(states.recorded, model, where)
+        self.welds = weld_state(model, states.recorded)
         model.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
         self.model, self.states = model, states
         self.data = mujoco.MjData(model)
@@ -205,14 +202,7 @@ class PhysicsReplay:
         st, m, d = self.states, self.model, self.data
         d.qpos[:] = self.interp.at(tau)
         i = earlier_index(st.t, tau)
-        if st.welds is not None:
-            d.eq_active[:] = st.welds.active[i]
-            m.eq_obj1id[:] = st.welds.obj1[i]
-            m.eq_obj2id[:] = st.welds.obj2[i]
-            data = st.welds.data_at(i)
-            if data is not None:
-                w = min(m.eq_data.shape[1], data.shape[1])
-                m.eq_data[:, :w] = data[:, :w]
+        d.eq_active[:], m.eq_obj1id[:], m.eq_obj2id[:], m.eq_data[:] = self.welds.at(i)
         d.time = tau
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from trussim.envs.states import RecordedStates, read_states
 from trussim.errors import ConfigError, TrussimError
 from trussim.models.truss import Truss, parse_structure
 
@@ -22,14 +23,8 @@ SUMMARY, RUN_INFO, TRACE, STATES, SCENE = (
     "summary.json", "run.json", "trace.npz", "states.npz", "scene.mjb")
 PLACED = 3
 """Ledger code of a placed part (0 depot, 1 carried, 2 held, 3 placed, 4 lost)."""
-EQ_KEYS = ("eq_active", "eq_obj1id", "eq_obj2id")
-LOG_KEYS = ("weld_tick", "weld_id", "weld_data", "eq_data_initial")
-STATE_KEYS = ("t", "qpos", "robot_states", "centres", "part_status", "parts_placed", "eq_data",
-              "weld_kind", *EQ_KEYS, *LOG_KEYS)
 TRACE_KEYS = ("t", "positions", "states", "centres", "part_status", "slot_placed", "demand",
               "masses", "depot", "coverage_positions", "coverage_masses", "coverage_cost")
-CONTROL_RATE_HZ = 50.0
-"""Control ticks per second of the physics world (run.json ``control_rate_hz``)."""
 
 
 def read_npz(path: Path, keys: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
@@ -54,45 +49,10 @@ def _read_json(path: Path) -> dict:
     return obj
 
 
-class WeldRecord:
-    """Weld state per recorded frame: switches and targets per frame; ``eq_data`` either per
-    frame or as the physics world's log (initial rows plus one row per weld made)."""
-
-    def __init__(self, active: np.ndarray, obj1: np.ndarray, obj2: np.ndarray,
-                 data: np.ndarray | None = None, initial: np.ndarray | None = None,
-                 log_frame: np.ndarray | None = None, log_id: np.ndarray | None = None,
-                 log_data: np.ndarray | None = None):
-        self.active, self.obj1, self.obj2 = active, obj1, obj2
-        self.data, self.initial = data, initial
-        self.log_frame, self.log_id, self.log_data = log_frame, log_id, log_data
-        self._cur: np.ndarray | None = None
-        self._frame = -1
-        self._applied = 0
-
-    @property
-    def neq(self) -> int:
-        return int(self.active.shape[1])
-
-    def data_at(self, i: int) -> np.ndarray | None:
-        """eq_data (neq, width) at frame i (None where the run did not record it)."""
-        if self.data is not None:
-            return self.data[i]
-        if self.initial is None:
-            return None
-        if self._cur is None or i < self._frame:  # replays mostly go forward: apply the log
-            self._cur, self._applied = self.initial.astype(float).copy(), 0
-        if self.log_frame is not None:
-            n = int(np.searchsorted(self.log_frame, i, side="right"))
-            for k in range(self._applied, n):
-                self._cur[self.log_id[k]] = self.log_data[k]
-            self._applied = max(self._applied, n)
-        self._frame = i
-        return self._cur
-
-
 @dataclass(frozen=True, eq=False)
 class PhysicsStates:
-    """The recorded states of a physics run (see the module docstring of replay)."""
+    """What pictures need of a physics run, per recorded frame: poses from states.npz, what
+    the robots were doing from trace.npz (one row per frame of states.npz)."""
 
     t: np.ndarray
     qpos: np.ndarray
@@ -100,7 +60,7 @@ class PhysicsStates:
     centres: np.ndarray | None
     part_status: np.ndarray | None
     parts_placed: np.ndarray
-    welds: WeldRecord | None
+    recorded: RecordedStates
 
     def __len__(self) -> int:
         return len(self.t)
@@ -125,67 +85,21 @@ def _rows(arrays: dict, key: str, n: int, where: Path, ndim: int) -> np.ndarray 
     return a
 
 
-def _welds(arrays: dict, t: np.ndarray, where: Path, control_dt: float) -> WeldRecord | None:
-    present = [k for k in EQ_KEYS if k in arrays]
-    if not present:
-        return None
-    if len(present) != len(EQ_KEYS):
-        raise ConfigError(f"{where}: weld arrays must come together ({', '.join(EQ_KEYS)}); "
-                          f"has only {', '.join(present)}")
-    n = len(t)
-    active, obj1, obj2 = (_rows(arrays, k, n, where, 2) for k in EQ_KEYS)
-    neq = active.shape[1]
-    if obj1.shape[1] != neq or obj2.shape[1] != neq:
-        raise ConfigError(f"{where}: weld arrays disagree on the number of welds")
-    data = _rows(arrays, "eq_data", n, where, 3)
-    if data is not None and data.shape[1] != neq:
-        raise ConfigError(f"{where}: 'eq_data' has {data.shape[1]} welds, eq_active {neq}")
-    rec = WeldRecord(active.astype(bool), obj1.astype(int), obj2.astype(int), data)
-    if data is None and "eq_data_initial" in arrays:
-        initial = arrays["eq_data_initial"]
-        if initial.ndim != 2 or initial.shape[0] != neq:
-            raise ConfigError(f"{where}: 'eq_data_initial' has shape {initial.shape}; expected "
-                              f"({neq}, width)")
-        rec.initial = initial
-        if all(k in arrays for k in LOG_KEYS):
-            ticks, ids, rows = (np.asarray(arrays[k]) for k in LOG_KEYS[:3])
-            rows = rows.reshape(len(ids), -1) if len(ids) else np.zeros((0, initial.shape[1]))
-            if (len(ticks) != len(ids) or len(rows) != len(ids)
-                    or rows.shape[1] != initial.shape[1]):
-                raise ConfigError(f"{where}: the weld log (weld_tick, weld_id, weld_data) is "
-                                  "inconsistent")
-            # entries that are not welds of this model (e.g. 'solidify' notes) change no eq_data
-            keep = (ids >= 0) & (ids < neq)
-            if "weld_kind" in arrays and len(arrays["weld_kind"]) == len(ids):
-                keep &= np.asarray(arrays["weld_kind"]).astype(str) != "solidify"
-            ticks, ids, rows = ticks[keep], ids[keep], rows[keep]
-            times = t[0] + ticks.astype(float) * control_dt
-            order = np.argsort(times, kind="stable")
-            rec.log_frame = np.searchsorted(t, times[order] - 1e-9, side="left")
-            rec.log_id, rec.log_data = ids[order].astype(int), rows[order]
-    return rec
-
-
-def check_states(arrays: dict[str, np.ndarray], where: Path,
-                 control_dt: float = 1.0 / CONTROL_RATE_HZ) -> PhysicsStates:
-    """Shapes checked against each other; a missing optional key turns its overlay off."""
-    for key in ("t", "qpos"):
-        if key not in arrays:
-            raise ConfigError(f"{where}: missing array '{key}' (has: {', '.join(arrays) or '-'})")
-    t = _times(arrays["t"], where)
-    n = len(t)
-    qpos = _rows(arrays, "qpos", n, where, 2)
-    if not np.all(np.isfinite(qpos)):
-        raise ConfigError(f"{where}: 'qpos' holds NaN or infinite values")
-    part_status = _rows(arrays, "part_status", n, where, 2)
-    placed = _rows(arrays, "parts_placed", n, where, 1)
-    if placed is None:
-        placed = (np.zeros(n, dtype=int) if part_status is None
-                  else (part_status == PLACED).sum(axis=1))
-    return PhysicsStates(t=t, qpos=qpos, robot_states=_rows(arrays, "robot_states", n, where, 2),
-                         centres=_rows(arrays, "centres", n, where, 3),
+def physics_states(recorded: RecordedStates, trace: dict, where: Path) -> PhysicsStates:
+    """Frames of states.npz joined with the rows of trace.npz, their shapes checked."""
+    n = len(recorded)
+    t = _times(trace["t"], where / TRACE)
+    if len(t) != n:
+        raise ConfigError(f"{where}: {TRACE} has {len(t)} rows, {STATES} {n} frames")
+    part_status = _rows(trace, "part_status", n, where / TRACE, 2)
+    placed = _rows(trace, "slot_placed", n, where / TRACE, 2)
+    placed = (placed.sum(axis=1) if placed is not None else np.zeros(n, dtype=int)
+              if part_status is None else (part_status == PLACED).sum(axis=1))
+    return PhysicsStates(t=t, qpos=recorded.qpos,
+                         robot_states=_rows(trace, "states", n, where / TRACE, 2),
+                         centres=_rows(trace, "centres", n, where / TRACE, 3),
                          part_status=part_status, parts_placed=np.asarray(placed),
-                         welds=_welds(arrays, t, where, control_dt))
+                         recorded=recorded)
 
 
 @dataclass(frozen=True, eq=False)
@@ -238,8 +152,11 @@ class Run:
         path = self.path / STATES
         if not path.exists():
             raise ConfigError(f"{self.path}: physics run folder without {STATES}")
-        rate = float(self.info.get("control_rate_hz") or CONTROL_RATE_HZ)
-        return check_states(read_npz(path, STATE_KEYS), path, 1.0 / rate)
+        recorded = read_states(path)
+        trace = self.trace()
+        if trace is None:
+            raise ConfigError(f"{self.path}: physics run folder without {TRACE}")
+        return physics_states(recorded, trace, self.path)
 
     @property
     def scene_path(self) -> Path:

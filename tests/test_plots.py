@@ -8,10 +8,13 @@ import math
 from pathlib import Path
 
 import imageio.v2 as imageio
+import mujoco
 import numpy as np
 import pytest
 
 import trussim
+from trussim.envs.states import StateRecorder, write_states
+from trussim.envs.trace import write_trace
 from trussim.errors import ConfigError
 from trussim.models.truss import parse_structure
 from trussim.render.commands import add_commands
@@ -40,17 +43,28 @@ def kinematic_run(tmp_path_factory) -> Path:
     return out
 
 
+BALL = "<mujoco><worldbody><body><freejoint/><geom size='0.1'/></body></worldbody></mujoco>"
+
+
 def physics_like(folder: Path, with_trace: dict | None = None, n: int = 30) -> Path:
-    """A physics-format folder for plots: states.npz (plots never open scene.mjb)."""
+    """A physics-format folder for plots: states.npz of a ball, and a trace.npz whose rows
+    say how many of 9 slots are placed (plots never open scene.mjb)."""
     folder.mkdir(parents=True)
     (folder / "scene.mjb").write_bytes(b"")
-    t = np.arange(n) * 0.1
+    model = mujoco.MjModel.from_xml_string(BALL)
+    data = mujoco.MjData(model)
+    recorder = StateRecorder(model, data, substeps=1)
+    for tick in range(n):
+        recorder.frame(tick, data)
+        recorder.control(data.ctrl)
+    write_states(recorder.arrays(), folder / "states.npz")
     placed = np.minimum(np.arange(n) // 5, 9)
-    np.savez(folder / "states.npz", t=t, qpos=np.zeros((n, 3)), parts_placed=placed)
+    trace = {"t": np.arange(n) * 0.1, "positions": np.zeros((n, 4, 2)),
+             "states": np.zeros((n, 4), dtype=int),
+             "slot_placed": np.arange(9)[None, :] < placed[:, None], **(with_trace or {})}
+    write_trace(trace, folder / "trace.npz")
     (folder / "summary.json").write_text(json.dumps({"structure": "square",
                                                      "parts_required": 9}))
-    if with_trace is not None:
-        np.savez(folder / "trace.npz", **with_trace)
     return folder
 
 
@@ -82,19 +96,17 @@ def test_plots_follow_the_data(kinematic_run, tmp_path):
         assert pa.read_bytes() != pb.read_bytes(), pa.name
 
 
-def test_physics_folder_without_trace_plots_parts_placed(tmp_path):
+def test_physics_folder_with_a_bare_trace_plots_parts_placed(tmp_path):
     result = plot_run(physics_like(tmp_path / "run"), tmp_path / "out")
     assert [p.name for p in result.written] == ["parts_placed.png"]
     assert set(result.skipped) == {"masses.png", "demand.png", "cost.png"}
-    assert all("trace.npz" in why for why in result.skipped.values())
+    assert all("trace.npz lacks" in why for why in result.skipped.values())
     looks_drawn(result.written[0])
 
 
 def test_physics_folder_with_trace_plots_everything(tmp_path):
     rng = np.random.default_rng(0)
-    trace = {"t": np.arange(20) * 0.5, "positions": np.zeros((20, 4, 2)),
-             "states": np.zeros((20, 4), dtype=int),
-             "demand": rng.integers(0, 5, (20, 2)),
+    trace = {"demand": rng.integers(0, 5, (30, 2)),
              "coverage_masses": np.abs(rng.normal(1, 0.2, (15, 2))),
              "coverage_cost": np.linspace(1, 0.01, 15)}
     result = plot_run(physics_like(tmp_path / "run", trace), tmp_path / "out")

@@ -30,6 +30,15 @@ from trussim.controllers.messages import (
     AssemblerState,
     DelivererState,
 )
+from trussim.envs.states import (
+    StateRecorder,
+    Switch,
+    WeldState,
+    from_planes,
+    read_states,
+    write_states,
+)
+from trussim.envs.trace import write_trace
 from trussim.envs.welds import WeldPool
 from trussim.errors import ConfigError
 from trussim.models.parts import mat_to_quat
@@ -65,7 +74,6 @@ def make_physics_run(folder: Path, seconds: float = SECONDS, hz: float = HZ) -> 
     truss = parse_structure(square())
     scene = build_scene(truss, 2, 2)
     folder.mkdir(parents=True, exist_ok=True)
-    scene.save(folder / "scene.mjb")  # before any weld is repointed: states carry the welds
     m, d = scene.model, scene.make_data()
     pool = WeldPool(m, scene.welds.all)
     status = np.zeros(len(truss.slots), dtype=np.int8)
@@ -91,21 +99,28 @@ def make_physics_run(folder: Path, seconds: float = SECONDS, hz: float = HZ) -> 
     centres0 = np.array([[0.2, 0.5], [0.8, 0.5]])
     rows = []
     every = round(1.0 / (hz * m.opt.timestep))
-    for step in range(round(seconds / m.opt.timestep) + 1):
+    # recorded from here: the welds above are in the model and state the record starts from
+    recorder = StateRecorder(m, d, substeps=1)
+    (folder / "scene.mjb").write_bytes(recorder.scene_mjb)
+    steps = round(seconds / m.opt.timestep) + 1
+    for step in range(steps):
         if step % every == 0:
             late = d.time >= seconds / 2
             codes = [ASSEMBLER_CODES[AssemblerState.ASSEMBLING if late else AssemblerState.IDLE],
                      ASSEMBLER_CODES[AssemblerState.MOVING_ASSEMBLY],
                      DELIVERER_CODES[DelivererState.TO_ASSEMBLY],
                      DELIVERER_CODES[DelivererState.TO_SOURCE]]
+            recorder.frame(step, d)
             rows.append({
-                "t": d.time, "qpos": d.qpos.copy(), "eq_active": d.eq_active.astype(bool),
-                "eq_obj1id": m.eq_obj1id.copy(), "eq_obj2id": m.eq_obj2id.copy(),
-                "eq_data": m.eq_data.copy(), "robot_states": np.array(codes),
+                "t": d.time, "states": np.array(codes),
+                "positions": np.array([d.qpos[list(r.base_qpos_adr[:2])]
+                                       for r in scene.robot_indices]),
                 "centres": centres0 + np.array([[0.0, 0.1], [0.0, -0.1]]) * d.time,
-                "part_status": status.copy(), "parts_placed": int((status == 3).sum())})
+                "part_status": status.copy(), "slot_placed": status == 3})
+        recorder.control(d.ctrl)
         mujoco.mj_step(m, d)
-    np.savez(folder / "states.npz", **{k: np.array([r[k] for r in rows]) for k in rows[0]})
+    write_states(recorder.arrays(), folder / "states.npz")
+    write_trace({k: np.array([r[k] for r in rows]) for k in rows[0]}, folder / "trace.npz")
     (folder / "summary.json").write_text(json.dumps(
         {"structure": "square", "world": "physics", "completed": False,
          "parts_required": len(truss.slots), "parts_placed": 2}))
@@ -277,37 +292,39 @@ def test_interpolation_lerps_and_slerps():
     assert bracket(np.array([0.0, 1.0]), 5.0) == (1, 1, 0.0)
 
 
-def test_weld_log_format_matches_per_frame_weld_data(physics_run, tmp_path):
-    """The physics world logs eq_data once per weld made; replay rebuilds it per frame."""
-    with np.load(physics_run / "states.npz") as z:
-        arrays = {k: z[k] for k in z.files}
-    per_frame = arrays.pop("eq_data")
-    changed = [(k, e) for k in range(1, len(per_frame)) for e in range(per_frame.shape[1])
-               if not np.array_equal(per_frame[k, e], per_frame[k - 1, e])]
-    # the fixture welds before recording: fake two later welds to exercise the log
-    arrays["eq_data_initial"] = per_frame[0] * 0.0
-    ticks = [0, 0, 25]  # control ticks at 50 Hz: t = 0, 0 and 0.5 s
-    ids = [2, 3, 4]
-    rows = [per_frame[0, 2], per_frame[0, 3], np.full(per_frame.shape[2], 7.0)]
-    arrays.update(weld_tick=np.array(ticks), weld_id=np.array(ids),
-                  weld_data=np.array(rows), weld_kind=np.array(["structure"] * 3),
-                  weld_obj1=np.zeros(3, int), weld_obj2=np.zeros(3, int))
-    assert changed == []
+def test_the_switch_log_gives_the_welds_of_each_frame(physics_run, tmp_path):
+    """Welds at a frame follow from the model the record starts from and the switch log: a
+    weld made at tick 5 is there from the frame of tick 5 on, and going back to an earlier
+    frame replays the log from the start."""
+    rec = read_states(physics_run / "states.npz")
+    model = mujoco.MjModel.from_binary_path(str(physics_run / "scene.mjb"))
+    recorder = StateRecorder(model, mujoco.MjData(model), substeps=1)
+    arrays = dict(np.load(physics_run / "states.npz"))
+    arrays["ctrl"], arrays["qpos"] = rec.ctrl, rec.qpos
+    free = int(np.flatnonzero(WeldState(model, rec).at(0)[0] == 0)[0])
+    row = np.full(model.eq_data.shape[1], 7.0)
+    model.eq_obj1id[free], model.eq_obj2id[free], model.eq_data[free] = 0, 1, row
+    tick = int(rec.tick[5])
+    recorder.weld(tick, Switch.STRUCTURE, free)
+    recorder.weld(int(rec.tick[8]), Switch.RELEASE, free)
+    log = recorder.arrays()
+    arrays.update({k: log[k] for k in log if k.startswith("weld_")})
     folder = tmp_path / "run"
     folder.mkdir()
-    for name in ("scene.mjb", "summary.json", "run.json"):
+    for name in ("scene.mjb", "summary.json", "run.json", "trace.npz"):
         (folder / name).write_bytes((physics_run / name).read_bytes())
-    np.savez(folder / "states.npz", **arrays)
+    write_states(arrays, folder / "states.npz")
     rp = PhysicsReplay(open_run(folder), SMALL, layers=frozenset(), caption=False)
     try:
-        rp.apply(0.4)
-        assert np.array_equal(rp.model.eq_data[2], per_frame[0, 2])
-        assert not np.any(rp.model.eq_data[4] == 7.0)
-        rp.apply(0.5)
-        assert np.all(rp.model.eq_data[4] == 7.0)
-        rp.apply(0.0)  # going back replays the log from the start
-        assert not np.any(rp.model.eq_data[4] == 7.0)
-        assert np.array_equal(rp.data.eq_active, arrays["eq_active"][0])
+        t = np.load(folder / "trace.npz")["t"]
+        rp.apply(float(t[4]))
+        assert not rp.data.eq_active[free] and not np.any(rp.model.eq_data[free] == 7.0)
+        rp.apply(float(t[5]))
+        assert rp.data.eq_active[free] and np.all(rp.model.eq_data[free] == 7.0)
+        rp.apply(float(t[8]))
+        assert not rp.data.eq_active[free]
+        rp.apply(float(t[0]))  # going back replays the log from the start
+        assert not np.any(rp.model.eq_data[free] == 7.0)
     finally:
         rp.close()
 
@@ -384,7 +401,7 @@ def test_missing_folder_and_corrupt_states(physics_run, tmp_path):
         cli("render", str(tmp_path / "nope"), "--out", str(tmp_path / "v.mp4"))
     broken = tmp_path / "broken"
     broken.mkdir()
-    for name in ("scene.mjb", "summary.json", "run.json"):
+    for name in ("scene.mjb", "summary.json", "run.json", "trace.npz"):
         (broken / name).write_bytes((physics_run / name).read_bytes())
     good = (physics_run / "states.npz").read_bytes()
     for label, data in (("garbage", b"not a zip file at all"), ("truncated", good[:300])):
@@ -392,10 +409,10 @@ def test_missing_folder_and_corrupt_states(physics_run, tmp_path):
         with pytest.raises(ConfigError, match=r"states\.npz") as err:
             cli("render", str(broken), "--out", str(tmp_path / "v.mp4"))
         assert "\n" not in str(err.value), label
-    with np.load(physics_run / "states.npz") as z:
-        arrays = {k: z[k] for k in z.files}
-    arrays["qpos"] = arrays["qpos"][:, :-3]
-    np.savez(broken / "states.npz", **arrays)
+    arrays = dict(np.load(physics_run / "states.npz"))
+    arrays["ctrl"] = from_planes(arrays["ctrl"], np.float64)
+    arrays["qpos"] = from_planes(arrays["qpos"], np.float32)[:, :-3]
+    write_states(arrays, broken / "states.npz")
     with pytest.raises(ConfigError, match="nq"):
         render_run(broken, tmp_path / "v.mp4")
     assert files(tmp_path) == ["broken"]

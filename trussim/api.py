@@ -10,16 +10,19 @@ import numpy as np
 
 from trussim.controllers.coverage import EqualMassCoverage, relative_spread
 from trussim.envs.coverage_run import initial_deployment, run_coverage
+from trussim.envs.final_pose import write_final_pose
 from trussim.envs.kinematic import KinematicConfig, KinematicWorld, depot_position
 from trussim.envs.runfolder import (
     check_out_dir,
     dump_json,
     versions,
     write_events,
-    write_npz,
     write_run_folder,
 )
+from trussim.envs.states import write_states
+from trussim.envs.trace import write_trace
 from trussim.errors import ConfigError
+from trussim.machine import machine
 from trussim.models.density import target_density
 from trussim.models.truss import Truss, load_structure
 
@@ -119,6 +122,7 @@ def _write_run(out, truss: Truss, world: str, seed: int, config, summary: dict, 
     """The files every run folder holds; `more(folder)` adds a world's own."""
     run_info = {"structure": truss.to_dict(), "structure_name": truss.name, "world": world,
                 "seed": seed, "config": config.__dict__, "versions": versions(),
+                "machine": machine(),
                 **(extra or {})}
 
     def fill(folder: Path) -> None:
@@ -126,7 +130,7 @@ def _write_run(out, truss: Truss, world: str, seed: int, config, summary: dict, 
         dump_json(result.timing, folder / "timing.json")
         dump_json(run_info, folder / "run.json")
         write_events(result.events, folder / "events.jsonl")
-        write_npz(result.trace, folder / "trace.npz")
+        write_trace(result.trace, folder / "trace.npz")
         if more is not None:
             more(folder)
 
@@ -149,9 +153,9 @@ def _build_physics(truss: Truss, *, assemblers: int, deliverers: int, comm_range
     if out is not None:
 
         def physics_files(folder: Path) -> None:
-            dump_json(result.final_pose, folder / "final_pose.json")
-            np.savez_compressed(folder / "states.npz", **result.states)
-            result.scene.save(folder / "scene.mjb")
+            write_final_pose(result.final_pose, folder / "final_pose.json")
+            write_states(result.states, folder / "states.npz")
+            (folder / "scene.mjb").write_bytes(result.scene_mjb)
 
         _write_run(out, truss, "physics", seed, config, summary, result,
                    extra={"states_rate_hz": config.record_rate, "control_rate_hz": 1.0 / CONTROL_DT,

@@ -111,6 +111,13 @@ def make_parser() -> argparse.ArgumentParser:
 
     COMMANDS.update(add_commands(sub, fmt))
 
+    replay = sub.add_parser("replay", help="re-simulate a physics run folder from its record "
+                            "alone", formatter_class=fmt)
+    replay.add_argument("run", metavar="RUN", help="a physics run folder")
+    replay.add_argument("--check", action="store_true",
+                        help="verify every recorded frame bit for bit (exit 1 at the first "
+                        "that differs)")
+
     bench = sub.add_parser("bench", help="speed figures with ratios (nothing asserted)",
                            formatter_class=fmt)
     bench.add_argument("--quick", action="store_true", help="fewer robot counts")
@@ -142,6 +149,21 @@ def _bench(args, out) -> int:
         from trussim.render.bench import run as render_run
 
         render_run(out=say, quick=args.quick)
+    return EXIT_OK
+
+
+def _replay(args, out) -> int:
+    from trussim.envs.replay_run import replay_run_folder
+
+    done = replay_run_folder(args.run, check=args.check)
+    r = done.result
+    speed = f"{done.simulated_s:.1f} s simulated in {done.wall_s:.1f} s"
+    if r.first_mismatch is not None:
+        out.write(f"{args.run}: replay differs from the record at tick {r.first_mismatch} "
+                  f"({r.what}) after {r.frames_checked} equal frames\n")
+        return EXIT_INCOMPLETE
+    what = f"all {r.frames_checked} recorded frames bit for bit" if args.check else "done"
+    out.write(f"{args.run}: replayed {r.ticks} control ticks ({speed}); {what}\n")
     return EXIT_OK
 
 
@@ -227,7 +249,7 @@ def _bad(message: str) -> _BadInputError:
 
 
 COMMANDS = {"structures": _structures, "show": _show, "partition": _partition,
-            "build": _build, "bench": _bench}
+            "build": _build, "bench": _bench, "replay": _replay}
 
 
 def main(argv: list[str] | None = None) -> int:

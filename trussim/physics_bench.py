@@ -9,42 +9,24 @@ import time
 import mujoco
 import numpy as np
 
-from trussim.envs.physics import PHYSICS_SUBSTEPS, PhysicsConfig, PhysicsWorld
-from trussim.models.robots import (
-    BIT_GROUND,
-    BIT_ROBOT,
-    TIMESTEP,
-    add_home_key,
-    robots_only_spec,
-)
+from trussim.envs.physics import PhysicsConfig, PhysicsWorld
+from trussim.envs.states import model_from_bytes, parse_states
+from trussim.envs.states import replay as replay_states
+from trussim.models.robots import TIMESTEP, add_home_key, robots_only_spec
 from trussim.models.truss import load_structure
 
 
-def replay(world: PhysicsWorld, states: dict) -> tuple[float, int, float]:
-    """Re-run a finished build from its logs alone; (wall s, steps, max qpos difference)."""
-    fresh = PhysicsWorld(world.truss, world.config, np.random.default_rng(0))
-    m, d = fresh.model, fresh.data
-    pool = fresh.welds
-    ctrl = states["ctrl"]
-    log = list(zip(states["weld_tick"], states["weld_kind"], states["weld_id"],
-                   states["weld_obj1"], states["weld_obj2"], states["weld_data"], strict=True))
-    k = 0
+def replay(result) -> tuple[float, int, str]:
+    """Re-run a finished build from its record alone, checking every recorded frame bit for
+    bit; (wall s, physics steps, what the check found)."""
+    recorded = parse_states(result.states, "the bench run")
+    model = model_from_bytes(result.scene_mjb)
     t0 = time.perf_counter()
-    for tick in range(len(ctrl)):
-        while k < len(log) and log[k][0] == tick:
-            _, kind, eq, b1, b2, row = log[k]
-            if kind == "release":
-                pool.release(d, int(eq))
-            elif kind == "solidify":
-                m.geom_conaffinity[int(eq)] = BIT_GROUND | BIT_ROBOT
-            else:
-                pool.restore(d, int(eq), int(b1), int(b2), row)
-            k += 1
-        d.ctrl[:] = ctrl[tick]
-        mujoco.mj_step(m, d, nstep=PHYSICS_SUBSTEPS)
+    outcome = replay_states(model, recorded, check=True)
     wall = time.perf_counter() - t0
-    diff = float(np.abs(d.qpos - world.data.qpos).max())
-    return wall, len(ctrl) * PHYSICS_SUBSTEPS, diff
+    found = ("bit for bit" if outcome.first_mismatch is None else
+             f"differs at tick {outcome.first_mismatch} ({outcome.what})")
+    return wall, outcome.ticks * recorded.substeps, found
 
 
 def robots_alone(na: int, nd: int, steps: int) -> float:
@@ -67,7 +49,7 @@ def run(structure: str, assemblers: int, deliverers: int, max_time: float, out=p
     full_wall = time.perf_counter() - t0
     steps = result.summary["physics_steps"]
     full = steps / full_wall
-    bare_wall, bare_steps, diff = replay(world, result.states)
+    bare_wall, bare_steps, diff = replay(result)
     bare = bare_steps / bare_wall
     alone = robots_alone(assemblers, deliverers, 20_000)
     out(f"physics build of {truss.name}, {assemblers}+{deliverers} robots, "
@@ -76,6 +58,6 @@ def run(structure: str, assemblers: int, deliverers: int, max_time: float, out=p
     out(f"  full loop (physics + agents + IK)   {full:9.0f} steps/s  "
         f"({full * TIMESTEP:.1f}x real time)")
     out(f"  bare physics (replayed from logs)   {bare:9.0f} steps/s  full/bare = "
-        f"{full / bare:.2f}   (replay max |qpos| difference {diff:.2e})")
+        f"{full / bare:.2f}   (replay: {diff})")
     out(f"  robots alone                        {alone:9.0f} steps/s  bare/alone = "
         f"{bare / alone:.2f}")
