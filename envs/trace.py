@@ -1,4 +1,6 @@
-"""What both worlds record about the algorithm at a frame, and the balance metric."""
+"""trace.npz: what both worlds record about the algorithm per frame (robots, states, masses,
+demand, parts; the coverage phase), and the balance metric. This module owns the format:
+its writer and its reader."""
 
 from __future__ import annotations
 
@@ -7,6 +9,7 @@ import numpy as np
 from trussim.controllers.messages import ASSEMBLER_CODES, DELIVERER_CODES
 from trussim.envs.ledger import PartLedger
 from trussim.envs.npzfile import write_npz
+from trussim.errors import ConfigError
 
 
 def demand_deviation(assemblers) -> float:
@@ -37,3 +40,30 @@ def algorithm_row(t: float, positions: np.ndarray, assemblers, deliverers,
 def write_trace(arrays: dict[str, np.ndarray], path) -> None:
     """trace.npz, compressed, in a fixed entry order (equal runs, equal bytes)."""
     write_npz(path, {k: arrays[k] for k in sorted(arrays)})
+
+
+KEYS = ("t", "positions", "states", "centres", "part_status", "slot_placed", "demand",
+        "masses", "depot", "coverage_positions", "coverage_masses", "coverage_cost")
+"""What readers use (a trace may hold more: ``H``, ``demand_by_type``)."""
+PER_FRAME = ("positions", "states", "centres", "part_status", "slot_placed", "demand", "masses")
+
+
+def read_trace(path) -> dict[str, np.ndarray]:
+    """The arrays of KEYS that the file has, read now and checked: one ConfigError naming the
+    file for a truncated or corrupt one, or rows that disagree with ``t``."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: np.asarray(z[k]) for k in z.files if k in KEYS}
+    except Exception as exc:  # zipfile, CRC and OS errors all mean the same here
+        raise ConfigError(f"{path}: not a readable .npz file ({type(exc).__name__}: {exc})"
+                          ) from None
+    for key in ("t", "positions", "states"):
+        if key not in arrays:
+            raise ConfigError(f"{path}: missing array '{key}'")
+    t = arrays["t"]
+    if t.ndim != 1 or len(t) == 0 or not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
+        raise ConfigError(f"{path}: 't' must be a non-empty, finite, non-decreasing 1-D array")
+    for key in PER_FRAME:
+        if key in arrays and arrays[key].shape[:1] != t.shape:
+            raise ConfigError(f"{path}: '{key}' has {arrays[key].shape[0]} rows, 't' {len(t)}")
+    return arrays

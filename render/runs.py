@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from trussim.envs.states import RecordedStates, read_states
+from trussim.envs.trace import read_trace
 from trussim.errors import ConfigError, TrussimError
 from trussim.models.truss import Truss, parse_structure
 
@@ -23,22 +24,6 @@ SUMMARY, RUN_INFO, TRACE, STATES, SCENE = (
     "summary.json", "run.json", "trace.npz", "states.npz", "scene.mjb")
 PLACED = 3
 """Ledger code of a placed part (0 depot, 1 carried, 2 held, 3 placed, 4 lost)."""
-TRACE_KEYS = ("t", "positions", "states", "centres", "part_status", "slot_placed", "demand",
-              "masses", "depot", "coverage_positions", "coverage_masses", "coverage_cost")
-
-
-def read_npz(path: Path, keys: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
-    """The arrays ``keys`` (all by default) of an .npz, read now: a truncated or corrupt file
-    fails here, not halfway through a video. Arrays not asked for are never loaded."""
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            names = [k for k in z.files if keys is None or k in keys]
-            return {k: np.asarray(z[k]) for k in names}
-    except Exception as exc:  # zipfile, pickle, CRC and OS errors all mean the same here
-        raise ConfigError(f"{path}: not a readable .npz file ({type(exc).__name__}: {exc})"
-                          ) from None
-
-
 def _read_json(path: Path) -> dict:
     try:
         obj = json.loads(path.read_text(encoding="utf-8"))
@@ -135,18 +120,7 @@ class Run:
     def trace(self) -> dict[str, np.ndarray] | None:
         """trace.npz, checked for the keys every picture needs (None if absent)."""
         path = self.path / TRACE
-        if not path.exists():
-            return None
-        arrays = read_npz(path, TRACE_KEYS)
-        for key in ("t", "positions", "states"):
-            if key not in arrays:
-                raise ConfigError(f"{path}: missing array '{key}'")
-        n = len(_times(arrays["t"], path))
-        for key in ("positions", "states", "centres", "part_status", "slot_placed", "demand",
-                    "masses"):
-            if key in arrays and arrays[key].shape[:1] != (n,):
-                raise ConfigError(f"{path}: '{key}' has {arrays[key].shape[0]} rows, 't' {n}")
-        return arrays
+        return read_trace(path) if path.exists() else None
 
     def states(self) -> PhysicsStates:
         path = self.path / STATES

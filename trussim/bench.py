@@ -12,6 +12,7 @@ from trussim.controllers.coverage import EqualMassCoverage
 from trussim.envs.coverage_run import coverage_round
 from trussim.envs.kinematic import KinematicConfig, KinematicWorld
 from trussim.envs.sweep import fig4_grid, run_sweep
+from trussim.machine import machine
 from trussim.models.density import target_density
 from trussim.models.truss import load_structure
 
@@ -59,6 +60,9 @@ def build_time(assemblers: int, deliverers: int, assembly_time: float, seed: int
 
 def run(quick: bool = False, out=print) -> None:
     counts = (4, 10, 25, 50) if quick else (4, 10, 25, 50, 100, 200)
+    m = machine()
+    out(f"machine: {m['cpu']}, {m['cores']} cores, BLAS "
+        f"{', '.join(str(b['core_type']) for b in m['blas'])}")
     out("partition tick on a-bridge (all robots: region, mass, command)")
     steps = partition_step_times(counts, repeats=2 if quick else 3)
     base = steps[0][1] / steps[0][0]
