@@ -19,7 +19,9 @@ def cpu_model() -> str:
 
 
 def blas_info() -> list[dict]:
-    """Each BLAS library loaded now, with the kernel (core type) it runs."""
+    """Each BLAS library numpy and scipy use, with the kernel (core type) it runs."""
+    import numpy  # noqa: F401  (loads the BLAS libraries that the runs use)
+    import scipy.linalg  # noqa: F401
     from threadpoolctl import threadpool_info
 
     return [{"library": i.get("internal_api"), "version": i.get("version"),
