@@ -32,6 +32,15 @@ The JSON form is the same data as one object, e.g.
 Every problem raises one :class:`~trussim.errors.StructureError` that names the offending key,
 node or edge and, where there is a choice, the valid choices. A structure must also be connected:
 every node reachable from a grounded node through edges.
+
+Bounds, checked before any work starts (README "Bad input"): a file is a regular file of at
+most ``Limits.file_kb`` KiB, nested at most :data:`MAX_DEPTH` deep; at most ``Limits.nodes``
+nodes, ``Limits.edges`` edges and ``Limits.link_types`` link types (raise them with
+``--limit``); every coordinate within :data:`COORDINATE_RANGE` metres of the site's origin
+(farther out, doubles resolve positions too coarsely for the same structure to give the same
+result: at 1e9 m a triangle "completed" with NaN positions); link lengths at most
+:data:`MAX_LENGTH`, tolerances below half the length, weights in [1e-6, 1e6]; two nodes at
+least a tenth of the shortest link apart; names at most :data:`MAX_NAME` characters without newlines or other control characters.
 """
 
 from __future__ import annotations
@@ -39,6 +48,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import tempfile
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -52,6 +62,8 @@ from typing import Any
 import numpy as np
 
 from trussim.errors import StructureError
+from trussim.limits import Limits, make_limits
+from trussim.paths import read_regular_file
 
 CONNECTOR = "connector"
 """The part type at every node."""
@@ -63,6 +75,19 @@ _REQUIRED_KEYS = ("name", "link_types", "nodes", "edges", "grounded")
 _OPTIONAL_KEYS = ("connector",)
 _LINK_KEYS = ("length", "tolerance", "weight")
 _CONNECTOR_KEYS = ("weight",)
+COORDINATE_RANGE = 1000.0
+"""Metres from the site's origin that a node may lie (doubles resolve 1e-13 m there)."""
+MAX_LENGTH = 4000.0
+"""Longest nominal link length (m): longer than any edge that fits in the coordinate range."""
+MIN_WEIGHT, MAX_WEIGHT = 1e-6, 1e6
+"""Range of part weights (beta): the density's Gaussians are summed with these as factors."""
+MIN_SPACING = 0.1
+"""Two nodes must be at least this fraction of the shortest link length apart."""
+MAX_DEPTH = 32
+"""Deepest nesting of brackets a structure file may have (the schema needs 3)."""
+MAX_NAME = 100
+"""Longest structure or link type name (characters)."""
+
 _BARE_KEY_CHARS = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-")
 
 
@@ -70,19 +95,47 @@ class _BadError(Exception):
     """Internal: what is wrong, without saying where the structure came from."""
 
 
-def _positive(value: float, what: str) -> float:
-    """A finite number > 0 (lengths, tolerances, weights), or a _BadError naming `what`."""
+def _positive(value: float, what: str, most: float = math.inf) -> float:
+    """A finite number in (0, most] (lengths, tolerances, weights), or a _BadError naming
+    `what`."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise _BadError(f"{what} must be a number, got {value!r}")
-    number = float(value)
+        raise _BadError(f"{what} must be a number, got {_short(value)}")
+    try:
+        number = float(value)
+    except OverflowError:  # a Python int beyond the doubles
+        number = math.inf
     if not math.isfinite(number) or number <= 0.0:
-        raise _BadError(f"{what} must be a finite number > 0, got {value!r}")
+        raise _BadError(f"{what} must be a finite number > 0, got {_short(value)}")
+    if number > most:
+        raise _BadError(f"{what} must be at most {most:g}, got {_short(value)}")
     return number
 
 
-def _check_type_name(name: object) -> str:
+def _weight(value: float, what: str) -> float:
+    number = _positive(value, what, MAX_WEIGHT)
+    if number < MIN_WEIGHT:
+        raise _BadError(f"{what} must be at least {MIN_WEIGHT:g}, got {_short(value)}")
+    return number
+
+
+def _short(value: object) -> str:
+    """repr of a value for a message, cut to 40 characters (a 4000-digit integer is one)."""
+    text = repr(value) if not isinstance(value, int) or abs(value) < 10**30 else \
+        f"an integer of {len(str(abs(value)))} digits"
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _check_name(name: object, what: str) -> str:
     if not isinstance(name, str) or not name.strip():
-        raise _BadError(f"link type name must be a non-empty string, got {name!r}")
+        raise _BadError(f"{what} must be a non-empty string, got {_short(name)}")
+    if len(name) > MAX_NAME or any(c < " " and c != "\t" or c == "\x7f" for c in name):
+        raise _BadError(f"{what} must be at most {MAX_NAME} characters, none a control "
+                        f"character but tab, got {_short(name)}")
+    return name
+
+
+def _check_type_name(name: object) -> str:
+    _check_name(name, "link type name")
     if name == CONNECTOR:
         raise _BadError(f"link type name {CONNECTOR!r} is reserved for the part at every node")
     return name
@@ -100,9 +153,15 @@ class LinkType:
     def __post_init__(self) -> None:
         try:
             _check_type_name(self.name)
-            for attr in ("length", "tolerance", "weight"):
-                value = _positive(getattr(self, attr), f"link type {self.name!r}: {attr}")
-                object.__setattr__(self, attr, value)
+            what = f"link type {self.name!r}"
+            length = _positive(self.length, f"{what}: length", MAX_LENGTH)
+            tolerance = _positive(self.tolerance, f"{what}: tolerance")
+            if tolerance >= 0.5 * length:
+                raise _BadError(f"{what}: tolerance must be less than half the length "
+                                f"({length:g} m), got {_short(self.tolerance)}")
+            object.__setattr__(self, "length", length)
+            object.__setattr__(self, "tolerance", tolerance)
+            object.__setattr__(self, "weight", _weight(self.weight, f"{what}: weight"))
         except _BadError as exc:
             raise StructureError(str(exc)) from None
 
@@ -173,9 +232,8 @@ class Truss:
 
     def _normalise_and_check(self) -> None:
         set_ = object.__setattr__
-        if not isinstance(self.name, str) or not self.name.strip():
-            raise _BadError(f"name must be a non-empty string, got {self.name!r}")
-        set_(self, "connector_weight", _positive(self.connector_weight, "connector weight"))
+        _check_name(self.name, "name")
+        set_(self, "connector_weight", _weight(self.connector_weight, "connector weight"))
 
         types: dict[str, LinkType] = {}
         for key, link in dict(self.link_types).items():
@@ -197,6 +255,9 @@ class Truss:
         bad = np.flatnonzero(~np.isfinite(nodes).all(axis=1))
         if bad.size:
             raise _BadError(f"node {bad[0]} has a non-finite coordinate {nodes[bad[0]].tolist()}")
+        far = np.flatnonzero((np.abs(nodes) > COORDINATE_RANGE).any(axis=1))
+        if far.size:
+            raise _BadError(_far_message(int(far[0]), nodes[far[0]].tolist()))
         set_(self, "nodes", _readonly(nodes))
         n_nodes = len(nodes)
 
@@ -249,12 +310,7 @@ class Truss:
             raise _BadError(f"node {lonely[0]} has no edge; every node must hold a link")
         self.__dict__["degree"] = _readonly(degree)  # prime the cached property
 
-        rounded = np.round(nodes, 9)
-        _, first, inverse = np.unique(rounded, axis=0, return_index=True, return_inverse=True)
-        inverse = inverse.reshape(-1)
-        for k in range(n_nodes):
-            if first[inverse[k]] != k:
-                raise _BadError(f"nodes {first[inverse[k]]} and {k} are at the same position")
+        _check_spacing(nodes, min(types[t].length for t in edge_types))
 
         grounded = [_index(g, "grounded node") for g in self.grounded]
         if not grounded:
@@ -409,16 +465,41 @@ class Truss:
         }
 
 
+def _far_message(k: int, coords: list[float]) -> str:
+    return (f"node {k} at {[float(f'{c:.6g}') for c in coords]} is farther than "
+            f"{COORDINATE_RANGE:g} m from the site's origin; give coordinates relative to the "
+            "site (doubles resolve far-away positions too coarsely)")
+
+
+def _check_spacing(nodes: np.ndarray, shortest: float) -> None:
+    """No two nodes closer than MIN_SPACING x the shortest link: nodes 1 um apart are the
+    same node given twice, not two places to put a connector."""
+    from scipy.spatial import cKDTree
+
+    gap = MIN_SPACING * shortest
+    pairs = cKDTree(nodes).query_pairs(gap, output_type="ndarray")
+    if len(pairs):
+        a, b = sorted(int(i) for i in pairs[np.lexsort(pairs.T[::-1])][0])
+        d = float(np.linalg.norm(nodes[a] - nodes[b]))
+        if d <= 1e-9:
+            raise _BadError(f"nodes {a} and {b} are at the same position")
+        raise _BadError(f"nodes {a} and {b} are {d:.3g} m apart, closer than {MIN_SPACING:g} x "
+                        f"the shortest link ({shortest:g} m); one node given twice?")
+
+
 def _index(value: object, what: str) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise _BadError(f"{what} {value!r} is not an integer index")
+        raise _BadError(f"{what} {_short(value)} is not an integer index")
     return int(value)
 
 
 def _number(value: object, what: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise _BadError(f"{what} {value!r} is not a number")
-    return float(value)
+        raise _BadError(f"{what} {_short(value)} is not a number")
+    try:
+        return float(value)
+    except OverflowError:
+        raise _BadError(f"{what} {_short(value)} is not a finite number") from None
 
 
 def _check_keys(
@@ -443,23 +524,28 @@ def _list(value: object, what: str) -> list:
     return list(value)
 
 
-def _parse(data: object) -> Truss:
+def _check_count(items: Sequence | Mapping, what: str, key: str, limits: Limits) -> None:
+    limit = getattr(limits, key)
+    if len(items) > limit:
+        raise _BadError(f"{len(items)} {what}, more than the limit of {limit}; raise it with "
+                        f"--limit {key}=N (Python: limits={{'{key}': N}})")
+
+
+def _parse(data: object, limits: Limits) -> Truss:
     if isinstance(data, Mapping) and not data:
         raise _BadError("is empty")
     top = _check_keys(data, "top level", _REQUIRED_KEYS, _OPTIONAL_KEYS)
-
-    name = top["name"]
-    if not isinstance(name, str) or not name.strip():
-        raise _BadError(f"name must be a non-empty string, got {name!r}")
+    name = _check_name(top["name"], "name")
 
     connector = _check_keys(top.get("connector", {}), "connector", (), _CONNECTOR_KEYS)
-    connector_weight = _positive(connector.get("weight", 1.0), "connector weight")
+    connector_weight = _weight(connector.get("weight", 1.0), "connector weight")
 
     tables = top["link_types"]
     if not isinstance(tables, Mapping):
         raise _BadError(f"link_types must be a table, got {type(tables).__name__}")
     if not tables:
         raise _BadError("link_types is empty; declare at least one link type")
+    _check_count(tables, "link types", "link_types", limits)
     link_types: dict[str, LinkType] = {}
     for type_name, spec in tables.items():
         _check_type_name(type_name)
@@ -467,14 +553,15 @@ def _parse(data: object) -> Truss:
         spec = _check_keys(spec, what, ("length", "tolerance"), ("weight",))
         link_types[type_name] = LinkType(
             type_name,
-            _positive(spec["length"], f"{what}: length"),
+            _positive(spec["length"], f"{what}: length", MAX_LENGTH),
             _positive(spec["tolerance"], f"{what}: tolerance"),
-            _positive(spec.get("weight", 1.0), f"{what}: weight"),
+            _weight(spec.get("weight", 1.0), f"{what}: weight"),
         )
 
     rows = _list(top["nodes"], "nodes")
     if not rows:
         raise _BadError("nodes is empty")
+    _check_count(rows, "nodes", "nodes", limits)
     nodes = np.zeros((len(rows), 3))
     for k, row in enumerate(rows):
         row = _list(row, f"node {k}")
@@ -483,11 +570,15 @@ def _parse(data: object) -> Truss:
         coords = [_number(x, f"node {k}: coordinate") for x in row]
         if not all(math.isfinite(c) for c in coords):
             raise _BadError(f"node {k} has a non-finite coordinate {coords}")
+        if any(abs(c) > COORDINATE_RANGE for c in coords):
+            raise _BadError(_far_message(k, coords))
         nodes[k, : len(coords)] = coords
 
     edges: list[tuple[int, int]] = []
     edge_types: list[str] = []
-    for i, row in enumerate(_list(top["edges"], "edges")):
+    edge_rows = _list(top["edges"], "edges")
+    _check_count(edge_rows, "edges", "edges", limits)
+    for i, row in enumerate(edge_rows):
         row = _list(row, f"edge {i}")
         if len(row) != 3:
             raise _BadError(f"edge {i} must be [node u, node v, link type], got {row!r}")
@@ -495,22 +586,25 @@ def _parse(data: object) -> Truss:
         v = _index(row[1], f"edge {i}: node")
         if not isinstance(row[2], str):
             raise _BadError(
-                f"edge {i}: link type {row[2]!r} is not a name; declared: "
+                f"edge {i}: link type {_short(row[2])} is not a name; declared: "
                 f"{', '.join(sorted(link_types))}"
             )
         edges.append((u, v))
         edge_types.append(row[2])
 
-    grounded = [_index(g, "grounded node") for g in _list(top["grounded"], "grounded")]
+    grounded_rows = _list(top["grounded"], "grounded")
+    _check_count(grounded_rows, "grounded nodes", "nodes", limits)
+    grounded = [_index(g, "grounded node") for g in grounded_rows]
     return Truss(
         name, nodes, tuple(edges), tuple(edge_types), link_types, tuple(grounded), connector_weight
     )
 
 
-def parse_structure(data: Mapping, source: str = "<data>") -> Truss:
+def parse_structure(data: Mapping, source: str = "<data>",
+                    limits: Limits | Mapping[str, int] | None = None) -> Truss:
     """Validate data in the file schema and build its Truss; `source` prefixes every error."""
     try:
-        return _parse(data)
+        return _parse(data, make_limits(limits))
     except _BadError as exc:
         raise StructureError(f"{source}: {exc}") from None
     except StructureError as exc:
@@ -531,6 +625,29 @@ def builtin_names() -> tuple[str, ...]:
     )
 
 
+_TOKENS = {
+    ".json": re.compile(r'"(?:[^"\\]|\\.)*"|[\[\]{}]'),
+    ".toml": re.compile(r'"""[\s\S]*?"""|\'\'\'[\s\S]*?\'\'\'|"(?:[^"\\\n]|\\.)*"|'
+                        r"'[^'\n]*'|#[^\n]*|[\[\]{}]"),
+}
+
+
+def _check_depth(text: str, suffix: str, source: str) -> None:
+    """Refuse nesting deeper than MAX_DEPTH before parsing: both parsers recurse per level,
+    and 100 000 levels end in a RecursionError (strings and comments are skipped)."""
+    depth = 0
+    for match in _TOKENS[suffix].finditer(text):
+        token = match.group()
+        if token in "[{":
+            depth += 1
+            if depth > MAX_DEPTH:
+                line = text.count("\n", 0, match.start()) + 1
+                raise StructureError(f"{source}: nested more than {MAX_DEPTH} deep at line "
+                                     f"{line} (the schema needs 3)")
+        elif token in "]}":
+            depth -= 1
+
+
 def _decode(raw: bytes, suffix: str, source: str) -> Mapping:
     try:
         text = raw.decode("utf-8")
@@ -538,17 +655,20 @@ def _decode(raw: bytes, suffix: str, source: str) -> Mapping:
         raise StructureError(f"{source}: not UTF-8 text (byte {exc.start})") from None
     if not text.strip():
         raise StructureError(f"{source}: file is empty")
-    if suffix == ".toml":
-        try:
-            return tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise StructureError(f"{source}: cannot parse TOML: {exc}") from None
+    _check_depth(text, suffix, source)
     try:
-        data = json.loads(text)
+        data = tomllib.loads(text) if suffix == ".toml" else json.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise StructureError(f"{source}: cannot parse TOML: {exc}") from None
     except json.JSONDecodeError as exc:
         raise StructureError(
             f"{source}: cannot parse JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}"
         ) from None
+    except ValueError as exc:  # an integer of more digits than Python converts
+        raise StructureError(f"{source}: cannot parse {suffix[1:].upper()}: a number is too "
+                             f"long ({str(exc).split(';')[0]})") from None
+    except RecursionError:  # the depth check should make this unreachable
+        raise StructureError(f"{source}: nested too deeply") from None
     if not isinstance(data, dict):
         raise StructureError(
             f"{source}: top level must be a JSON object, got {type(data).__name__}"
@@ -556,15 +676,26 @@ def _decode(raw: bytes, suffix: str, source: str) -> Mapping:
     return data
 
 
-def load_structure(spec: str | os.PathLike[str]) -> Truss:
-    """Load a built-in structure by name, or a .toml/.json structure file by path."""
+def load_structure(spec: str | os.PathLike[str],
+                   limits: Limits | Mapping[str, int] | None = None) -> Truss:
+    """Load a built-in structure by name, or a .toml/.json structure file by path, within
+    `limits` (file size, nodes, edges, link types; see :class:`trussim.limits.Limits`)."""
+    limits = make_limits(limits)
+    if isinstance(spec, bytes) or not isinstance(spec, (str, os.PathLike)):
+        raise StructureError(f"structure must be a built-in name, a path to a .toml or .json "
+                             f"file, or a Truss, got {type(spec).__name__} {_short(spec)}")
     names = builtin_names()
     if isinstance(spec, str) and spec in names:
         raw = (_structures_dir() / f"{spec}.toml").read_bytes()
-        return parse_structure(_decode(raw, ".toml", f"built-in {spec!r}"), f"built-in {spec!r}")
-    path = Path(spec)
+        return parse_structure(_decode(raw, ".toml", f"built-in {spec!r}"),
+                               f"built-in {spec!r}", limits)
+    text = os.fspath(spec)
+    if not isinstance(text, str) or not text.strip() or "\x00" in text:
+        raise StructureError(f"structure {_short(text)}: not a built-in name or a file path "
+                             f"(built-ins: {', '.join(names) or 'none'})")
+    path = Path(text)
     source = str(path)
-    if not path.exists():
+    if not os.path.exists(path):
         raise StructureError(
             f"{str(spec)!r} is not a built-in structure (built-ins: {', '.join(names) or 'none'}) "
             f"and no file exists at that path; a path to a .toml or .json file must exist"
@@ -576,11 +707,9 @@ def load_structure(spec: str | os.PathLike[str]) -> Truss:
         raise StructureError(
             f"{source}: unknown suffix {path.suffix!r}; structure files end in .toml or .json"
         )
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise StructureError(f"{source}: cannot read ({exc.strerror or exc})") from None
-    return parse_structure(_decode(raw, suffix, source), source)
+    raw = read_regular_file(path, limits.file_kb * 1024, source, StructureError,
+                            f"; raise it with --limit file_kb=N (now {limits.file_kb})")
+    return parse_structure(_decode(raw, suffix, source), source, limits)
 
 
 def _toml_string(text: str) -> str:

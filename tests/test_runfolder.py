@@ -239,7 +239,7 @@ def test_rewrite_replaces_folder(tmp_path):
 
     def first(folder: Path) -> None:
         (folder / "summary.json").write_text('{"n": 1}\n')
-        (folder / "stale.txt").write_text("from the first run")
+        (folder / "timing.json").write_text("{}\n")  # a run's own file the second lacks
 
     write_run_folder(out, first)
     write_run_folder(out, lambda f: (f / "summary.json").write_text('{"n": 2}\n'))
