@@ -27,6 +27,9 @@ from trussim.models.density import Site
 #: starting Voronoi regions well shaped strips instead of thin wedges around a cluster.
 DEPLOY_SPACING = 0.5
 DEPLOY_JITTER = 0.1
+#: Normalised masses of a partition add up to the team's size within this relative error
+#: (the closed-form integrals agree to ~1e-11; overlapping regions are off by whole shares).
+MASS_SUM_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -38,6 +41,7 @@ class CoverageRun:
     cost: np.ndarray  # (T+1,)
     settled: bool
     dt: float
+    reason: str | None = None  # why it did not settle (None when it did)
 
     @property
     def steps(self) -> int:
@@ -122,7 +126,7 @@ def run_coverage(controller: EqualMassCoverage, initial: np.ndarray, *, comm_ran
         commands = [controller.command(obs, cell) for obs, cell in
                     zip(observations, cells, strict=True)]
         if all(c.settled for c in commands):
-            settled = True
+            settled = True  # every robot says so; whether it is a partition is checked below
             break
         velocity = np.array([c.velocity for c in commands])
         positions = site.clip(positions + dt * velocity)
@@ -130,5 +134,23 @@ def run_coverage(controller: EqualMassCoverage, initial: np.ndarray, *, comm_ran
         history_p.append(positions.copy())
         history_m.append(masses)
     masses_arr = np.array(history_m)
+    reason = _unsettled_reason(masses_arr[-1], comm_range) if settled else \
+        f"max_steps: {max_steps} ticks without every robot settled"
     return CoverageRun(np.array(history_p), masses_arr,
-                       np.array([cost(m) for m in masses_arr]), settled, dt)
+                       np.array([cost(m) for m in masses_arr]), reason is None, dt, reason)
+
+
+def _unsettled_reason(masses: np.ndarray, comm_range: float) -> str | None:
+    """Why robots that each report themselves settled do not form a partition, or None.
+
+    Each robot judges its share from the masses it hears; robots that hear no one each take
+    the whole site (4.0 each for 4 robots), so equal local shares are no proof. The regions
+    partition Q exactly when the normalised masses add up to the team's size.
+    """
+    n = len(masses)
+    total = float(np.sum(masses))
+    if abs(total - n) <= MASS_SUM_TOLERANCE * n:
+        return None
+    return (f"not a partition: the region masses add up to {total:.4g}, not the team's {n} "
+            f"(robots that hear no one within --comm-range {comm_range:g} m each claim the "
+            "site they see; raise --comm-range)")

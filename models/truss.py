@@ -40,7 +40,8 @@ nodes, ``Limits.edges`` edges and ``Limits.link_types`` link types (raise them w
 (farther out, doubles resolve positions too coarsely for the same structure to give the same
 result: at 1e9 m a triangle "completed" with NaN positions); link lengths at most
 :data:`MAX_LENGTH`, tolerances below half the length, weights in [1e-6, 1e6]; two nodes at
-least a tenth of the shortest link apart; names at most :data:`MAX_NAME` characters without newlines or other control characters.
+least a tenth of the shortest link apart; names at most :data:`MAX_NAME` characters, no newline
+or other control character but tab.
 """
 
 from __future__ import annotations
@@ -128,7 +129,7 @@ def _short(value: object) -> str:
 def _check_name(name: object, what: str) -> str:
     if not isinstance(name, str) or not name.strip():
         raise _BadError(f"{what} must be a non-empty string, got {_short(name)}")
-    if len(name) > MAX_NAME or any(c < " " and c != "\t" or c == "\x7f" for c in name):
+    if len(name) > MAX_NAME or any((c < " " and c != "\t") or c == "\x7f" for c in name):
         raise _BadError(f"{what} must be at most {MAX_NAME} characters, none a control "
                         f"character but tab, got {_short(name)}")
     return name
@@ -598,6 +599,17 @@ def _parse(data: object, limits: Limits) -> Truss:
     return Truss(
         name, nodes, tuple(edges), tuple(edge_types), link_types, tuple(grounded), connector_weight
     )
+
+
+def check_truss_limits(truss: Truss, limits: Limits | Mapping[str, int] | None = None) -> None:
+    """Hold a Truss made in Python to the same count limits as a file."""
+    limits = make_limits(limits)
+    for key, items in (("nodes", truss.nodes), ("edges", truss.edges),
+                       ("link_types", truss.link_types)):
+        try:
+            _check_count(items, key.replace("_", " "), key, limits)
+        except _BadError as exc:
+            raise StructureError(f"structure {truss.name!r}: {exc}") from None
 
 
 def parse_structure(data: Mapping, source: str = "<data>",

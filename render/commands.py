@@ -12,10 +12,17 @@ from __future__ import annotations
 
 import argparse
 import os
+import stat
 import sys
+import zipfile
 from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
 
 from trussim.errors import ConfigError
+from trussim.limits import Limits, limits_help, parse_limit_flags
+from trussim.paths import check_output_file, check_output_folder, text_path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -49,6 +56,8 @@ def add_commands(subparsers, formatter_class=argparse.HelpFormatter) -> dict[str
     render.add_argument("--viewer", action="store_true",
                         help="play the run in the interactive MuJoCo viewer (needs a display)")
     render.add_argument("--quiet", action="store_true", help="no progress bar")
+    render.add_argument("--limit", action="append", metavar="KEY=VALUE",
+                        default=argparse.SUPPRESS, help=limits_help())
 
     plot = subparsers.add_parser(
         "plot", formatter_class=formatter_class,
@@ -57,6 +66,8 @@ def add_commands(subparsers, formatter_class=argparse.HelpFormatter) -> dict[str
                     "run folder has data for) into a folder.")
     plot.add_argument("run_dir", metavar="RUN_DIR", help="a run folder")
     plot.add_argument("--out", required=True, metavar="DIR", help="folder for the PNGs")
+    plot.add_argument("--limit", action="append", metavar="KEY=VALUE",
+                      default=argparse.SUPPRESS, help=limits_help())
     return {"render": render_command, "plot": plot_command}
 
 
@@ -89,6 +100,54 @@ def progress_bar(stream=None) -> Callable[[float], None]:
     return show
 
 
+def check_run_input(run_dir: object, limits: Limits) -> Path:
+    """A run folder to read, checked before any of it is: a folder whose run files are
+    regular files (a FIFO would block, /dev/zero never end) within the run_mb limit, .npz
+    files counted as they expand (a 2 MB archive can expand to 2 GB)."""
+    from trussim.envs.runfolder import OWN_FILES
+
+    path = Path(text_path(run_dir, "RUN_DIR"))
+    if not path.is_dir():
+        raise ConfigError(f"{run_dir}: not a folder; give a run folder written by trussim build")
+    most = limits.run_mb * 2**20
+    hint = f"more than the limit of {limits.run_mb} MiB; raise it with --limit run_mb=N"
+    for name in sorted(OWN_FILES):
+        file = path / name
+        if not os.path.lexists(file):
+            continue
+        try:
+            mode, size = os.stat(file).st_mode, os.stat(file).st_size
+        except OSError as exc:
+            raise ConfigError(f"{file}: cannot read ({exc.strerror or exc})") from None
+        if not stat.S_ISREG(mode):
+            raise ConfigError(f"{file}: not a regular file")
+        if size > most:
+            raise ConfigError(f"{file}: {size} bytes, {hint}")
+        if name.endswith(".npz") and _expanded_size(file) > most:
+            raise ConfigError(f"{file}: expands to {_expanded_size(file)} bytes, {hint}")
+    return path
+
+
+def _expanded_size(file: Path) -> int:
+    """Bytes an .npz expands to: the larger of what its zip directory and its arrays'
+    headers declare (reads only the directory and each header)."""
+    try:
+        with zipfile.ZipFile(file) as archive:
+            total_zip, total_arrays = 0, 0
+            for info in archive.infolist():
+                total_zip += info.file_size
+                with archive.open(info) as member:
+                    version = np.lib.format.read_magic(member)
+                    read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                            else np.lib.format.read_array_header_2_0)
+                    shape, _, dtype = read(member)
+                    total_arrays += int(np.prod(shape, dtype=object)) * dtype.itemsize
+            return max(total_zip, total_arrays)
+    except Exception as exc:  # zip, header and OS errors all mean the same here
+        raise ConfigError(f"{file}: not a readable .npz file ({type(exc).__name__}: "
+                          f"{str(exc)[:80]})") from None
+
+
 def render_command(args: argparse.Namespace, out) -> int:
     from trussim.render.video import check_fps, parse_size
 
@@ -97,10 +156,15 @@ def render_command(args: argparse.Namespace, out) -> int:
     timelapse = _timelapse(args.timelapse)
     if args.quality not in ("fast", "high"):
         raise ConfigError(f"--quality {args.quality!r}: choose one of fast, high")
+    check_run_input(args.run_dir, parse_limit_flags(getattr(args, "limit", None)))
     if args.viewer:
         return _viewer(args, size, timelapse)
     if args.out is None and args.png is None:
         raise ConfigError("render: give --out FILE.mp4, --png FILE.png or --viewer")
+    if args.out is not None:
+        check_output_file("--out", args.out)
+    if args.png is not None:
+        check_output_file("--png", args.png)
     from trussim.render.movie import render_run
 
     show = not args.quiet and sys.stderr.isatty() and args.out is not None
@@ -139,6 +203,9 @@ def _viewer(args: argparse.Namespace, size: tuple[int, int], timelapse: float | 
 
 def plot_command(args: argparse.Namespace, out) -> int:
     from trussim.render.plots import plot_run
+
+    check_run_input(args.run_dir, parse_limit_flags(getattr(args, "limit", None)))
+    check_output_folder("--out", args.out)
 
     result = plot_run(args.run_dir, args.out)
     for path in result.written:

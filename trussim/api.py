@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from trussim import checks
+from trussim.controllers.construction import BUILD_ORDERS
 from trussim.controllers.coverage import EqualMassCoverage, relative_spread
+from trussim.controllers.deliverer import POLICIES
 from trussim.envs.coverage_run import initial_deployment, run_coverage
 from trussim.envs.kinematic import KinematicConfig, KinematicWorld, depot_position
 from trussim.envs.runfolder import (
@@ -20,43 +25,62 @@ from trussim.envs.runfolder import (
     write_run_folder,
 )
 from trussim.errors import ConfigError
+from trussim.limits import Limits, make_limits
 from trussim.models.density import target_density
-from trussim.models.truss import Truss, load_structure
+from trussim.models.truss import Truss, check_truss_limits, load_structure
+from trussim.paths import check_output_file
+
+if TYPE_CHECKING:
+    from trussim.envs.physics import PhysicsConfig
 
 WORLDS = ("kinematic", "physics")
 DEFAULT_STRUCTURE = "a-bridge-3d"
+KINEMATIC_ONLY = {"assembly_time": "--assembly-time", "speed": "--speed", "dim": "--dim"}
+"""Flags the physics world has no use for (its robots have their own actuators and reach)."""
 
 
-def _truss(structure: str | os.PathLike | Truss) -> Truss:
-    return structure if isinstance(structure, Truss) else load_structure(structure)
+def _truss(structure: str | os.PathLike | Truss, limits: Limits) -> Truss:
+    """The structure, loaded within `limits`; a Truss given as such is held to them too."""
+    if isinstance(structure, Truss):
+        check_truss_limits(structure, limits)
+        return structure
+    return load_structure(structure, limits)
 
 
-def _seed(seed: int) -> int:
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
-    return int(seed)
+def _robots(flag: str, value: object, limits: Limits, world: str) -> int:
+    key = "physics_robots" if world == "physics" else "robots"
+    most = getattr(limits, key)
+    return checks.integer(flag, value, 1, most, f" in the {world} world (raise the limit with "
+                          f"--limit {key}=N)")
 
 
 def partition(structure: str | os.PathLike | Truss, robots: int, *, seed: int = 0,
               comm_range: float = 10.0, dim: int = 2, max_steps: int = 3000,
-              plot: str | os.PathLike | None = None) -> dict:
-    """Equal-mass partitioning alone: robots deployed beside the depot, Eq. 7 until settled."""
-    truss = _truss(structure)
-    if isinstance(robots, bool) or not isinstance(robots, (int, np.integer)) or robots < 1:
-        raise ConfigError(f"robots must be a positive integer, got {robots!r}")
-    if comm_range <= 0:
-        raise ConfigError(f"comm_range must be positive, got {comm_range}")
-    if plot is not None and not Path(plot).parent.exists():
-        raise ConfigError(f"--plot {plot}: folder {Path(plot).parent} does not exist")
+              plot: str | os.PathLike | None = None,
+              limits: Limits | Mapping[str, int] | None = None) -> dict:
+    """Equal-mass partitioning alone: robots deployed beside the depot, Eq. 7 until settled.
+
+    Every argument is checked (ConfigError / StructureError) before any work starts. The
+    result's `settled` is true only for a partition: see `reason` otherwise.
+    """
+    limits = make_limits(limits)
+    robots = _robots("--robots", robots, limits, "kinematic")
+    seed = checks.seed(seed)
+    comm_range = checks.number("--comm-range", comm_range, checks.BOUNDS["--comm-range"])
+    dim = int(checks.choice("--dim", dim, (2, 3)))  # type: ignore[arg-type]
+    max_steps = checks.integer("--max-steps", max_steps, 0, checks.BOUNDS["--max-steps"])
+    if checks.optional_path("--plot", plot) is not None:
+        check_output_file("--plot", plot)
+    truss = _truss(structure, limits)
     density = target_density(truss, dim)
-    controller = EqualMassCoverage(density, int(robots))
-    rng = np.random.default_rng(_seed(seed))
-    start = initial_deployment(density.site, depot_position(density), int(robots), rng)
+    controller = EqualMassCoverage(density, robots)
+    rng = np.random.default_rng(seed)
+    start = initial_deployment(density.site, depot_position(density), robots, rng)
     run = run_coverage(controller, start, comm_range=comm_range, max_steps=max_steps)
     result = {
         "structure": truss.name,
-        "robots": int(robots),
-        "seed": int(seed),
+        "robots": robots,
+        "seed": seed,
         "settled": bool(run.settled),
         "steps": run.steps,
         "masses": [float(m) for m in run.final_masses],
@@ -64,6 +88,8 @@ def partition(structure: str | os.PathLike | Truss, robots: int, *, seed: int = 
         "cost_history": [float(c) for c in run.cost],
         "positions": run.final_positions.tolist(),
     }
+    if run.reason is not None:
+        result["reason"] = run.reason
     if plot is not None:
         from trussim.render.figures import plot_partition
 
@@ -74,37 +100,96 @@ def partition(structure: str | os.PathLike | Truss, robots: int, *, seed: int = 
     return result
 
 
+@dataclass(frozen=True)
+class BuildPlan:
+    """A build with every argument checked: what :func:`run_build` carries out."""
+
+    truss: Truss
+    world: str
+    seed: int
+    config: KinematicConfig | PhysicsConfig
+    out: Path | None
+
+
+def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
+               world: str = "kinematic", assemblers: int = 4, deliverers: int = 4,
+               assembly_time: float | None = None, speed: float | None = None,
+               comm_range: float = 10.0, policy: str = "local-max", order: str = "auto",
+               dim: int | None = None, seed: int = 0, max_time: float | None = None,
+               out: str | os.PathLike | None = None,
+               limits: Limits | Mapping[str, int] | None = None) -> BuildPlan:
+    """Check every argument of :func:`build` (cheap ones first, the structure, then the
+    output folder), so that bad input is refused before any work: nothing is written."""
+    limits = make_limits(limits)
+    world = str(checks.choice("--world", world, WORLDS))
+    given = {"assembly_time": assembly_time, "speed": speed, "dim": dim}
+    if world == "physics":
+        for name, flag in KINEMATIC_ONLY.items():
+            if given[name] is not None:
+                raise ConfigError(f"{flag} is for the kinematic world only: physics robots move "
+                                  "at their actuators' speeds and place parts as fast as their "
+                                  f"arms do; leave {flag} out or use --world kinematic")
+    seed = checks.seed(seed)
+    common = {
+        "assemblers": _robots("--assemblers", assemblers, limits, world),
+        "deliverers": _robots("--deliverers", deliverers, limits, world),
+        "comm_range": checks.number("--comm-range", comm_range, checks.BOUNDS["--comm-range"]),
+        "policy": checks.choice("--policy", policy, POLICIES),
+        "order": checks.choice("--order", order, BUILD_ORDERS),
+    }
+    bound = checks.BOUNDS["--physics-max-time" if world == "physics" else "--max-time"]
+    if max_time is not None:
+        max_time = checks.number("--max-time", max_time, bound)
+    out = checks.optional_path("--out", out)
+    if world == "physics":
+        from trussim.envs.physics import PhysicsConfig
+
+        config = PhysicsConfig(**common, max_time=3600.0 if max_time is None else max_time)
+    else:
+        config = KinematicConfig(
+            **common, max_time=100_000.0 if max_time is None else max_time,
+            assembly_time=5.0 if assembly_time is None else checks.number(
+                "--assembly-time", assembly_time, checks.BOUNDS["--assembly-time"], True),
+            speed=1.0 if speed is None else checks.number("--speed", speed,
+                                                          checks.BOUNDS["--speed"]),
+            dim=2 if dim is None else int(checks.choice("--dim", dim, (2, 3))))  # type: ignore
+    truss = _truss(structure, limits)
+    if world == "physics" and config.assemblers > len(truss.slots):
+        raise ConfigError(f"--assemblers {config.assemblers}: more assemblers than the "
+                          f"{len(truss.slots)} parts of {truss.name!r} in the physics world")
+    return BuildPlan(truss, world, seed, config, None if out is None else check_out_dir(out))
+
+
 def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
           world: str = "kinematic", assemblers: int = 4, deliverers: int = 4,
-          assembly_time: float = 5.0, speed: float = 1.0, comm_range: float = 10.0,
-          policy: str = "local-max", order: str = "auto", dim: int = 2, seed: int = 0,
-          max_time: float | None = None, out: str | os.PathLike | None = None,
-          progress: Callable[[float], None] | None = None) -> dict:
+          assembly_time: float | None = None, speed: float | None = None,
+          comm_range: float = 10.0, policy: str = "local-max", order: str = "auto",
+          dim: int | None = None, seed: int = 0, max_time: float | None = None,
+          out: str | os.PathLike | None = None,
+          progress: Callable[[float], None] | None = None,
+          limits: Limits | Mapping[str, int] | None = None) -> dict:
     """Build a structure and return its summary; with `out`, also write the run folder.
 
-    `max_time` defaults to 100000 s in the kinematic world and 3600 s in the physics world.
+    `max_time` defaults to 100000 s in the kinematic world and 3600 s in the physics world;
+    `assembly_time` (5 s), `speed` (1 m/s) and `dim` (2) are the kinematic world's and are
+    refused for the physics world. Every argument is checked before any work starts (see
+    :func:`plan_build`); `limits` raises the limits of :class:`trussim.limits.Limits`.
     """
-    truss = _truss(structure)
-    if world not in WORLDS:
-        raise ConfigError(f"unknown world {world!r}; choose one of {', '.join(WORLDS)}")
-    seed = _seed(seed)
-    for name, value in (("assemblers", assemblers), ("deliverers", deliverers)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-            raise ConfigError(f"{name} must be an integer, got {value!r}")
-    if world == "physics":
-        return _build_physics(truss, assemblers=int(assemblers), deliverers=int(deliverers),
-                              comm_range=float(comm_range), policy=policy,
-                              order=order,
-                              seed=seed, max_time=3600.0 if max_time is None else max_time,
-                              out=out, progress=progress)
-    if max_time is None:
-        max_time = 100_000.0
-    config = KinematicConfig(assemblers=int(assemblers), deliverers=int(deliverers),
-                             assembly_time=float(assembly_time), speed=float(speed),
-                             comm_range=float(comm_range), policy=policy, dim=int(dim),
-                             max_time=float(max_time), order=order)
-    if out is not None:
-        check_out_dir(out)
+    plan = plan_build(structure, world=world, assemblers=assemblers, deliverers=deliverers,
+                      assembly_time=assembly_time, speed=speed, comm_range=comm_range,
+                      policy=policy, order=order, dim=dim, seed=seed, max_time=max_time,
+                      out=out, limits=limits)
+    return run_build(plan, checks.callback("progress", progress))  # type: ignore[arg-type]
+
+
+def run_build(plan: BuildPlan, progress: Callable[[float], None] | None = None) -> dict:
+    """Carry out a checked build."""
+    truss, seed, config, out = plan.truss, plan.seed, plan.config, plan.out
+    if plan.world == "physics":
+        return _build_physics(truss, assemblers=config.assemblers,
+                              deliverers=config.deliverers, comm_range=config.comm_range,
+                              policy=config.policy, order=config.order, seed=seed,
+                              max_time=config.max_time, out=out, progress=progress)
     result = KinematicWorld(truss, config, np.random.default_rng(seed)).run()
     summary = dict(result.summary, seed=seed)
     if out is not None:

@@ -1,15 +1,22 @@
-"""The `trussim` command line. Exit codes: 0 completed, 1 ran but did not complete,
-2 bad input (and then nothing is written)."""
+"""The `trussim` command line. Exit codes: 0 completed, 1 ran but did not complete (the
+summary's reason says why), 2 bad input only (one error line naming the item and the valid
+choices, nothing before it, nothing written).
+
+Every flag, file and output path is checked before any work starts (see trussim.checks,
+trussim.limits, trussim.paths); limits are raised with --limit KEY=VALUE.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-from pathlib import Path
+import warnings
+from contextlib import contextmanager
 
+from trussim.checks import float_from_text, int_from_text
 from trussim.errors import InternalError, TrussimError
+from trussim.limits import limits_help, parse_limit_flags
 
 EXIT_OK, EXIT_INCOMPLETE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -25,36 +32,35 @@ class _Parser(argparse.ArgumentParser):
     def _default_for(self, message: str):
         for action in self._actions:
             for flag in action.option_strings:
-                if f"argument {flag}" in message and action.default not in (None, False):
+                if f"argument {flag}" in message and action.default not in (
+                        None, False, argparse.SUPPRESS):
                     return action.default
         return None
 
 
-def _number(convert, lowest: float, strict: bool, what: str):
-    """An argparse type: `convert(text)`, finite, and above `lowest` (or at least it)."""
-
-    def parse(text: str):
-        try:
-            value = convert(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-        ok = value > lowest if strict else value >= lowest
-        if not ok or value != value or value == float("inf"):
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text}")
-        return abs(value) if value == 0 else value
-
-    return parse
+def _int(value: object) -> object:
+    """A flag's text as an int where it is one; anything else goes on to the API's checks,
+    which refuse it with the message the Python API gives (one source of messages)."""
+    return int_from_text(value) if isinstance(value, str) else value
 
 
-_positive_int = _number(int, 0, True, "a positive integer")
-_seed = _number(int, 0, False, "a non-negative integer")
-_positive_float = _number(float, 0.0, True, "a positive finite number")
-_non_negative_float = _number(float, 0.0, False, "a finite number >= 0")
+def _float(value: object) -> object:
+    return float_from_text(value) if isinstance(value, str) else value
+
+
+def _add_limit(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--limit", action="append", metavar="KEY=VALUE",
+                        default=argparse.SUPPRESS, help=limits_help())
+
+
+def _limits(args: argparse.Namespace):
+    return parse_limit_flags(getattr(args, "limit", None))
 
 
 def make_parser() -> argparse.ArgumentParser:
     fmt = argparse.ArgumentDefaultsHelpFormatter
-    parser = _Parser(prog="trussim", description=__doc__.splitlines()[0], formatter_class=fmt)
+    parser = _Parser(prog="trussim", description=__doc__.split("\n\n")[0],
+                     formatter_class=fmt)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     sub.add_parser("structures", help="list the built-in structures", formatter_class=fmt)
@@ -62,51 +68,56 @@ def make_parser() -> argparse.ArgumentParser:
     show = sub.add_parser("show", help="draw a structure to a PNG", formatter_class=fmt)
     show.add_argument("structure", metavar="STRUCTURE", help="built-in name or .toml/.json file")
     show.add_argument("--png", required=True, metavar="FILE", help="where to write the picture")
+    _add_limit(show)
 
     part = sub.add_parser("partition", help="equal-mass partitioning alone (Eqs. 2-7)",
                           formatter_class=fmt)
     part.add_argument("structure", metavar="STRUCTURE", help="built-in name or file")
-    part.add_argument("--robots", type=_positive_int, required=True,
-                      help="number of assembling robots")
-    part.add_argument("--seed", type=_seed, default=0, help="random seed")
-    part.add_argument("--comm-range", type=_positive_float, default=10.0,
-                      help="communication range (m)")
+    part.add_argument("--robots", required=True,
+                      help="number of assembling robots (at most the robots limit, 50)")
+    part.add_argument("--seed", default=0, help="random seed")
+    part.add_argument("--comm-range", default=10.0, help="communication range (m)")
     part.add_argument("--dim", type=int, choices=(2, 3), default=2,
                       help="2: ground robots (z projected), 3: free-flying robots")
     part.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     part.add_argument("--plot", metavar="FILE", help="write a picture like the paper's Fig. 1")
+    _add_limit(part)
 
     build = sub.add_parser("build", help="build a structure", formatter_class=fmt)
     build.add_argument("structure", metavar="STRUCTURE", nargs="?", default="a-bridge-3d",
                        help="built-in name or .toml/.json file")
     build.add_argument("--world", choices=("kinematic", "physics"), default="kinematic",
                        help="which world carries the robots")
-    build.add_argument("--assemblers", type=_positive_int, default=4,
-                       help="assembling robots")
-    build.add_argument("--deliverers", type=_positive_int, default=4,
-                       help="delivering robots")
-    build.add_argument("--assembly-time", type=_non_negative_float, default=5.0,
-                       help="T_a: seconds to assemble one part")
-    build.add_argument("--speed", type=_positive_float, default=1.0,
-                       help="top speed of every robot (m/s)")
-    build.add_argument("--comm-range", type=_positive_float, default=10.0,
-                       help="communication range (m)")
+    build.add_argument("--assemblers", default=4,
+                       help="assembling robots (at most 50 kinematic, 8 physics: --limit)")
+    build.add_argument("--deliverers", default=4, help="delivering robots (limits as above)")
+    # kinematic only: no argparse default, so that a physics build can refuse them when given
+    build.add_argument("--assembly-time", default=argparse.SUPPRESS,
+                       help="T_a: seconds to assemble one part, kinematic world only "
+                            "(default: 5.0)")
+    build.add_argument("--speed", default=argparse.SUPPRESS,
+                       help="top speed of every robot (m/s), kinematic world only "
+                            "(default: 1.0)")
+    build.add_argument("--comm-range", default=10.0, help="communication range (m)")
     build.add_argument("--policy", choices=("local-max", "probabilistic"),
                        default="local-max", help="how a deliverer picks its assembler")
     build.add_argument("--order", choices=("auto", "connected", "free"), default="auto",
                        help="build order: connected (from the grounded nodes), free (any slot, "
                             "paper Sec. III), auto (free for a structure lying in the robots' "
                             "plane, connected for one that stands; physics: connected)")
-    build.add_argument("--dim", type=int, choices=(2, 3), default=2,
-                       help="2: ground robots, 3: free-flying robots (kinematic only)")
-    build.add_argument("--seed", type=_seed, default=0, help="random seed")
-    build.add_argument("--max-time", type=_positive_float, default=None,
+    build.add_argument("--dim", type=int, choices=(2, 3), default=argparse.SUPPRESS,
+                       help="2: ground robots, 3: free-flying robots, kinematic world only "
+                            "(default: 2)")
+    build.add_argument("--seed", default=0, help="random seed")
+    build.add_argument("--max-time", default=None,
                        help="give up after this much simulated time (s); default 100000 "
                             "(kinematic), 3600 (physics)")
     build.add_argument("--out", metavar="DIR",
-                       help="run folder (default: runs/<structure>-<world>-s<seed>)")
+                       help="run folder, new, empty or an earlier run's (default: "
+                            "runs/<structure>-<world>-s<seed>, the name reduced to [A-Za-z0-9._-])")
     build.add_argument("--json", action="store_true", help="print the summary as JSON")
     build.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_limit(build)
     from trussim.render.commands import add_commands
 
     COMMANDS.update(add_commands(sub, fmt))
@@ -116,9 +127,9 @@ def make_parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="fewer robot counts")
     bench.add_argument("--physics", metavar="STRUCTURE", default=None,
                        help="also time a physics build of this structure (built-in or file)")
-    bench.add_argument("--physics-robots", type=_positive_int, default=2,
+    bench.add_argument("--physics-robots", type=_bench_int, default=2,
                        help="assemblers and deliverers (each) of the physics bench build")
-    bench.add_argument("--physics-time", type=_positive_float, default=300.0,
+    bench.add_argument("--physics-time", type=_bench_float, default=300.0,
                        help="simulated seconds of the physics bench build at most")
     bench.add_argument("--render", action="store_true",
                        help="also time the video pipeline against the bare renderer")
@@ -158,51 +169,60 @@ def _structures(args, out) -> int:
 
 def _show(args, out) -> int:
     from trussim.models.truss import load_structure
+    from trussim.paths import check_output_file
     from trussim.render.structure_plot import draw_structure
 
-    truss = load_structure(args.structure)
-    png = Path(args.png)
-    if not png.parent.exists():
-        raise _bad(f"--png {png}: folder {png.parent} does not exist")
+    limits = _limits(args)
+    png = check_output_file("--png", args.png)
+    truss = load_structure(args.structure, limits)
     draw_structure(truss, png)
-    out.write(f"wrote {png}\n")
+    out.write(f"wrote {args.png}\n")
     return EXIT_OK
 
 
 def _partition(args, out) -> int:
     from trussim.api import partition
 
-    result = partition(args.structure, args.robots, seed=args.seed,
-                       comm_range=args.comm_range, dim=args.dim, plot=args.plot)
+    result = partition(args.structure, _int(args.robots), seed=_int(args.seed),
+                       comm_range=_float(args.comm_range), dim=args.dim, plot=args.plot,
+                       limits=_limits(args))
     if args.json:
-        keys = ("masses", "relative_spread", "cost_history", "settled", "steps", "positions")
-        out.write(json.dumps({k: result[k] for k in keys}) + "\n")
+        keys = ("masses", "relative_spread", "cost_history", "settled", "steps", "positions",
+                "reason")
+        out.write(json.dumps({k: result[k] for k in keys if k in result}) + "\n")
     else:
         masses = ", ".join(f"{m:.3f}" for m in result["masses"])
-        out.write(f"{result['structure']}: {args.robots} robots, {result['steps']} steps, "
-                  f"relative spread {result['relative_spread']:.4f}\nmasses: {masses}\n")
+        state = "" if result["settled"] else f"; NOT settled ({result['reason']})"
+        out.write(f"{result['structure']}: {result['robots']} robots, {result['steps']} steps, "
+                  f"relative spread {result['relative_spread']:.4f}{state}\nmasses: {masses}\n")
         if args.plot:
             out.write(f"wrote {args.plot}\n")
-    return EXIT_OK
+    return EXIT_OK if result["settled"] else EXIT_INCOMPLETE
 
 
 def _build(args, out) -> int:
-    from trussim.api import build
-    from trussim.models.truss import load_structure
+    from dataclasses import replace
 
-    truss = load_structure(args.structure)
-    run_dir = args.out or os.path.join("runs", f"{truss.name}-{args.world}-s{args.seed}")
+    from trussim.api import plan_build, run_build
+    from trussim.envs.runfolder import check_out_dir, default_run_dir
+
+    plan = plan_build(args.structure, world=args.world, assemblers=_int(args.assemblers),
+                      deliverers=_int(args.deliverers),
+                      assembly_time=_float(getattr(args, "assembly_time", None)),
+                      speed=_float(getattr(args, "speed", None)),
+                      comm_range=_float(args.comm_range), policy=args.policy,
+                      order=args.order, dim=getattr(args, "dim", None), seed=_int(args.seed),
+                      max_time=_float(args.max_time), out=args.out, limits=_limits(args))
+    run_dir = args.out if args.out is not None else \
+        default_run_dir(plan.truss.name, plan.world, plan.seed)
+    plan = replace(plan, out=check_out_dir(run_dir))
     show_bar = not args.quiet and not args.json and sys.stderr.isatty()
-    summary = build(truss, world=args.world, assemblers=args.assemblers,
-                    deliverers=args.deliverers, assembly_time=args.assembly_time,
-                    speed=args.speed, comm_range=args.comm_range, policy=args.policy,
-                    order=args.order, dim=args.dim, seed=args.seed, max_time=args.max_time,
-                    out=run_dir, progress=_progress_bar if show_bar else None)
+    summary = run_build(plan, progress=_progress_bar if show_bar else None)
     if args.json:
         out.write(json.dumps(summary, sort_keys=True) + "\n")
     else:
         state = "completed" if summary["completed"] else f"NOT completed ({summary['reason']})"
-        out.write(f"{truss.name}: {state}; {summary['parts_placed']}/"
+        out.write(f"{plan.truss.name}: {state}; {summary['parts_placed']}/"
                   f"{summary['parts_required']} parts in {summary['construction_time']:.1f} s; "
                   f"max demand deviation {summary['max_demand_deviation']:.2f}\n"
                   f"run folder: {run_dir}\n")
@@ -218,27 +238,92 @@ def _progress_bar(fraction: float) -> None:
     sys.stderr.flush()
 
 
-class _BadInputError(TrussimError):
-    pass
+def _bench_number(convert, what: str):
+    def parse(text: str):
+        value = convert(text)
+        if isinstance(value, str) or not 0 < value <= 1e6 or value != value:
+            raise argparse.ArgumentTypeError(f"expected {what} from 1 to 1e6, got {text!r}")
+        return value
+
+    return parse
 
 
-def _bad(message: str) -> _BadInputError:
-    return _BadInputError(message)
+_bench_int = _bench_number(int_from_text, "an integer")
+_bench_float = _bench_number(float_from_text, "a number")
 
 
 COMMANDS = {"structures": _structures, "show": _show, "partition": _partition,
             "build": _build, "bench": _bench}
 
 
+def one_line(message: str) -> str:
+    """A message on one line: control characters (a newline in a file or structure name)
+    written as escapes, so that the error is exactly one line on stderr."""
+    return "".join(c if c >= " " and c != "\x7f" else repr(c)[1:-1] for c in message)
+
+
+@contextmanager
+def _held_messages():
+    """Hold Python warnings and MuJoCo's warnings back until the command is over: printed
+    after a run (as they would have been, less MuJoCo's MUJOCO_LOG.TXT in the current folder),
+    dropped after bad input, so that its error line is the only line on stderr."""
+    held: list = []
+    restore = _hold_mujoco(held)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            yield held
+        finally:
+            restore()
+            held[:0] = caught
+
+
+def _hold_mujoco(held: list):
+    if "mujoco" not in sys.modules:  # loaded lazily by the commands that use it
+        try:
+            import mujoco
+        except ImportError:
+            return lambda: None
+    import mujoco
+
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda text: held.append(f"MuJoCo warning: {text}"))
+    return lambda: mujoco.set_mju_user_warning(previous)
+
+
+_NO_MUJOCO = frozenset({"structures", "show", "partition"})
+"""Commands that never load MuJoCo: no need to hold its warnings (it costs 0.5 s to load)."""
+
+
 def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
+    held: list = []
     try:
-        return COMMANDS[args.command](args, sys.stdout)
+        with _held_messages() if args.command not in _NO_MUJOCO else _plain() as held:
+            code = COMMANDS[args.command](args, sys.stdout)
     except InternalError:
         raise
     except TrussimError as exc:
-        sys.stderr.write(f"trussim {args.command}: error: {exc}\n")
+        sys.stdout.flush()
+        sys.stderr.write(f"trussim {args.command}: error: {one_line(str(exc))}\n")
         return EXIT_BAD_INPUT
+    _print_held(held)
+    return code
+
+
+@contextmanager
+def _plain():
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        yield caught
+
+
+def _print_held(held: list) -> None:
+    for item in held:
+        if isinstance(item, str):
+            sys.stderr.write(item.rstrip("\n") + "\n")
+        else:
+            warnings.showwarning(item.message, item.category, item.filename, item.lineno)
 
 
 if __name__ == "__main__":
