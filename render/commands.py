@@ -108,7 +108,8 @@ def check_run_input(run_dir: object, limits: Limits) -> Path:
 
     path = Path(text_path(run_dir, "RUN_DIR"))
     if not path.is_dir():
-        raise ConfigError(f"{run_dir}: not a folder; give a run folder written by trussim build")
+        why = "is not a folder" if path.exists() else "does not exist"
+        raise ConfigError(f"{run_dir}: {why}; give a run folder written by trussim build")
     most = limits.run_mb * 2**20
     hint = f"more than the limit of {limits.run_mb} MiB; raise it with --limit run_mb=N"
     for name in sorted(OWN_FILES):
