@@ -50,6 +50,7 @@ import json
 import math
 import os
 import re
+import sys
 import tempfile
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -677,8 +678,9 @@ def _decode(raw: bytes, suffix: str, source: str) -> Mapping:
             f"{source}: cannot parse JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}"
         ) from None
     except ValueError as exc:  # an integer of more digits than Python converts
-        raise StructureError(f"{source}: cannot parse {suffix[1:].upper()}: a number is too "
-                             f"long ({str(exc).split(';')[0]})") from None
+        why = (f"an integer of more than {sys.get_int_max_str_digits()} digits"
+               if "digits" in str(exc) else str(exc)[:200])
+        raise StructureError(f"{source}: cannot parse {suffix[1:].upper()}: {why}") from None
     except RecursionError:  # the depth check should make this unreachable
         raise StructureError(f"{source}: nested too deeply") from None
     if not isinstance(data, dict):

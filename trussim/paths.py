@@ -96,12 +96,14 @@ def _name_max(folder: Path) -> int:
 def check_names(flag: str, path: Path, folder: Path) -> None:
     """Every part of `path` short enough for the file system, with room for our siblings."""
     limit = _name_max(folder) - SIBLING_EXTRA
+    shown = str(path) if len(str(path)) <= 60 else f"{str(path)[:57]}..."
     for part in path.parts:
         if len(os.fsencode(part)) > limit:
-            raise ConfigError(f"{flag} {path}: the name {part[:40]!r}... is "
-                              f"{len(os.fsencode(part))} bytes long; at most {limit} fit")
+            raise ConfigError(f"{flag} {shown}: a name of {len(os.fsencode(part))} bytes; at "
+                              f"most {limit} fit here (with room for trussim's temporary "
+                              "names)")
     if len(os.fsencode(str(path))) > 4000:
-        raise ConfigError(f"{flag} {str(path)[:60]}...: path longer than 4000 bytes")
+        raise ConfigError(f"{flag} {shown}: path longer than 4000 bytes")
 
 
 def probe_writable(flag: str, shown: object, folder: Path) -> None:
