@@ -10,6 +10,7 @@ and imports; nothing here is asserted (the tests judge the same cases).
 
 from __future__ import annotations
 
+import os
 import platform
 import sys
 from pathlib import Path
@@ -54,9 +55,10 @@ def main() -> int:
         rows.append(f"| {i} | {case.kind} | {case.what} | {shown.replace('|', '/')} | "
                     f"{outcome.code} | {message(case, outcome)} | {outcome.seconds:.2f} | "
                     f"{outcome.peak_mb:.0f} |")
-    print(f"Measured by `python docs/bad_inputs.py` on {cpu()} ({len(rows)} cases, each in its "
-          f"own process under RLIMIT_AS = {MEMORY_CAP_MB} MB; s and MB: wall time and peak RSS "
-          "of that process, Python's start and imports included).\n")
+    print(f"Measured by `python docs/bad_inputs.py` on a {os.cpu_count()}-core {cpu()} "
+          f"({len(rows)} cases, each in its own process under RLIMIT_AS = {MEMORY_CAP_MB} MB; "
+          "s and MB: wall time and peak RSS of that process, Python's start and imports "
+          "included).\n")
     print("| # | kind | input | command | exit | message | s | MB |")
     print("|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
