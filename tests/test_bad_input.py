@@ -365,3 +365,59 @@ def test_moving_a_structure_within_range_keeps_its_result():
     at_origin = trussim.build(parse_structure(triangle(0.0)), assemblers=2, deliverers=2)
     moved = trussim.build(parse_structure(triangle(500.0)), assemblers=2, deliverers=2)
     assert moved == pytest.approx(at_origin, rel=1e-6)  # the same up to rounding at 500 m
+
+
+# -- nothing before the error line ------------------------------------------------------------
+
+
+def test_warnings_before_bad_input_are_dropped_and_kept_after_a_run(monkeypatch):
+    """A RuntimeWarning raised on the way to a refusal does not precede its one line; one
+    raised by a command that succeeds is still shown, after its output."""
+    import warnings
+
+    from trussim import cli as cli_module
+
+    def refuses(args, out):
+        warnings.warn("overflow on the way", RuntimeWarning, stacklevel=1)
+        raise ConfigError("--thing 3: choose one of 1, 2")
+
+    def succeeds(args, out):
+        warnings.warn("worth knowing", RuntimeWarning, stacklevel=1)
+        out.write("done\n")
+        return 0
+
+    def to_stderr(message, category, filename, lineno, file=None, line=None):
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno))
+
+    # as outside pytest (which records warnings itself): shown on stderr, every time
+    monkeypatch.setattr(warnings, "showwarning", to_stderr)
+    monkeypatch.setattr(warnings, "filters", [])
+    for name in ("build", "partition"):  # one that holds MuJoCo's log back, one that does not
+        monkeypatch.setitem(cli_module.COMMANDS, name, refuses)
+        code, out, err = cli(name, "a-bridge", *(["--robots", "2"] if name == "partition"
+                                                 else []))
+        assert (code, out) == (2, "")
+        assert err == f"trussim {name}: error: --thing 3: choose one of 1, 2\n"
+        monkeypatch.setitem(cli_module.COMMANDS, name, succeeds)
+        code, out, err = cli(name, "a-bridge", *(["--robots", "2"] if name == "partition"
+                                                 else []))
+        assert (code, out) == (0, "done\n") and "worth knowing" in err
+
+
+def test_mujoco_warning_held_back_then_shown(monkeypatch):
+    """MuJoCo's warnings go to our handler while a command runs (no MUJOCO_LOG.TXT), are shown
+    after a run, and the handler that was there before is put back."""
+    import mujoco
+
+    from trussim import cli as cli_module
+
+    before = mujoco.get_mju_user_warning()
+
+    def warns(args, out):
+        mujoco.get_mju_user_warning()("a MuJoCo warning")
+        return 0
+
+    monkeypatch.setitem(cli_module.COMMANDS, "build", warns)
+    code, _, err = cli("build")
+    assert code == 0 and err == "MuJoCo warning: a MuJoCo warning\n"
+    assert mujoco.get_mju_user_warning() == before

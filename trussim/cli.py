@@ -322,8 +322,9 @@ def _print_held(held: list) -> None:
     for item in held:
         if isinstance(item, str):
             sys.stderr.write(item.rstrip("\n") + "\n")
-        else:
-            warnings.showwarning(item.message, item.category, item.filename, item.lineno)
+        else:  # as Python would have shown it, on stderr
+            sys.stderr.write(warnings.formatwarning(item.message, item.category, item.filename,
+                                                    item.lineno))
 
 
 if __name__ == "__main__":
