@@ -156,6 +156,8 @@ def local_step_limit(masses: np.ndarray, slopes: np.ndarray) -> float:
     for _ in range(60):
         terms = [gk / (mk + s * gk) for mk, gk in zip(m, g, strict=True)]
         f = sum(terms)
+        if abs(f) < 1e-14:  # s is the root: judged before s moves on (a Newton step from
+            break           # the root can land on the bracket's end and fall back to bisection)
         if f > 0.0:
             lo = s
         else:
@@ -163,7 +165,7 @@ def local_step_limit(masses: np.ndarray, slopes: np.ndarray) -> float:
         df = -sum(t * t for t in terms)
         nxt = s - f / df if df < 0.0 else 0.5 * (lo + hi)
         s = nxt if lo < nxt < hi else 0.5 * (lo + hi)
-        if hi - lo < 1e-12 * (hi + lo) or abs(f) < 1e-14:
+        if hi - lo < 1e-12 * (hi + lo):
             break
     return s
 

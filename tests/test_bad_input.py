@@ -357,11 +357,9 @@ def test_structure_at_the_edge_of_the_range_builds_finite():
     assert all(v == v for v in summary.values() if isinstance(v, float))
 
 
-@pytest.mark.xfail(strict=True, reason="controllers.coverage.local_step_limit returns half its "
-                   "root depending on the last bits (its loop tests |f| of the old step but "
-                   "returns the new one), so a 1e-16 change moves the partition; fixing it "
-                   "changes every result and the physics golden (see the issue-11 report)")
 def test_moving_a_structure_within_range_keeps_its_result():
+    """Computed in the site's frame up to rounding: a triangle 500 m away builds as at the
+    origin (before the step-limit fix of controllers/coverage.py, a 1 mm shift changed it)."""
     at_origin = trussim.build(parse_structure(triangle(0.0)), assemblers=2, deliverers=2)
     moved = trussim.build(parse_structure(triangle(500.0)), assemblers=2, deliverers=2)
     assert moved == pytest.approx(at_origin, rel=1e-6)  # the same up to rounding at 500 m

@@ -109,6 +109,24 @@ def test_local_step_limit_maximises_the_linearised_product():
     assert local_step_limit(m, np.abs(g)) == np.inf
 
 
+def test_local_step_limit_returns_the_root_itself():
+    """Wherever the linearised product has an interior maximum, the step is that root (the
+    loop once judged the old step converged but returned the next one, which fell back to
+    bisection and halved the step in 27 % of these cases; the partition then moved with the
+    last bits of its inputs, e.g. when the structure was shifted)."""
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(3000):
+        n = int(rng.integers(2, 6))
+        m, g = rng.uniform(0.5, 1.5, n), rng.normal(size=n)
+        if not (g < 0).any() or np.sum(g / m) <= 0:
+            continue
+        s = local_step_limit(m, g)
+        assert abs(np.sum(g / (m + s * g))) < 1e-9, (m, g, s)
+        checked += 1
+    assert checked > 1000
+
+
 @pytest.mark.parametrize("robots", [4, 6, 10])
 def test_partition_of_the_a_bridge_balances_the_masses(robots):
     """The issue's check: spread <= 0.05 for 9 of 10 seeds, cost non-increasing."""

@@ -98,12 +98,12 @@ def test_bad_configuration_is_refused():
 
 
 #: max_i |D_i - mean D| of `local-max` over seeds 0-9, measured under three OpenBLAS kernels
-#: on a 2-core AMD EPYC (`python docs/kinematic_figures.py`): mean 3.07 / 3.24 / 3.22, 0.8
-#: quantile 3.38 / 3.42 / 3.44 (single seeds range 2.5-4.2 and change with the kernel). The
-#: probabilistic policy: mean 6.77-6.82, 0.8 quantile 7.52-7.56. Limits: the measured
-#: figure plus 25 % of the mean (0.8 parts).
-BALANCE_MEAN_LIMIT = 3.24 + 0.8
-BALANCE_Q80_LIMIT = 3.44 + 0.8
+#: (Haswell, Prescott, Sandybridge) on a 2-core AMD EPYC (`python docs/kinematic_figures.py`):
+#: mean 3.03 / 2.97 / 3.18, 0.8 quantile 3.40 / 3.14 / 3.40 (single seeds range 2.1-3.9 and
+#: change with the kernel). The probabilistic policy: mean 6.70-6.80, 0.8 quantile
+#: 7.32-7.50. Limits: the largest measured figure plus 25 % of the mean (0.8 parts).
+BALANCE_MEAN_LIMIT = 3.2 + 0.8
+BALANCE_Q80_LIMIT = 3.4 + 0.8
 
 
 @pytest.mark.slow

@@ -51,11 +51,12 @@ def test_the_portal_is_built_and_stands(build):
     assert s["mean_delivery_travel"] > 29 * 4.0 / 2
 
 
-#: What builds of the portal on different machines may disagree by. Measured across OpenBLAS
-#: kernels (the default Haswell, Prescott, Sandybridge, Nehalem and Zen, 2-core AMD EPYC:
+#: What builds of the portal on different machines may disagree by. Measured across four
+#: OpenBLAS kernels (Haswell, Prescott, Sandybridge, Nehalem; 2-core AMD EPYC:
 #: `python docs/golden_spread.py`): 0.0013 mm of position and 0.00023 deg of link axis, while
-#: those builds took 221-241 s and put other bodies on many slots. The tolerances are 15 and
-#: 40 times that, and far below a fault a user would care about (a weld 0.5 mm off).
+#: those builds took 221-241 s and put other bodies on up to 18 of 29 slots. The tolerances
+#: are 15 and 40 times that, and far below a fault a user would care about (a weld 0.5 mm
+#: off).
 GOLDEN_TOL = PoseTolerance(position_m=2e-5, axis_deg=0.01)
 
 
