@@ -166,9 +166,9 @@ def local_step_limit(masses: np.ndarray, slopes: np.ndarray) -> float:
         # known bug, kept on purpose for now: |f| is that of the step before the update, so
         # at the root this returns the next step, which may have fallen back to bisection
         # (half the root in 27 % of interior cases: results move with the last bits of the
-        # input). Judging |f| first is the fix, but with it the a-bridge-3d physics build
-        # deadlocks on 2 of seeds 0-3 (all four deliverers hold parts no assembler can place
-        # yet); see the xfail tests in test_coverage.py and test_bad_input.py.
+        # input). Judging |f| first is the fix, but with it the a-bridge-3d physics build of
+        # seed 0 deadlocks (all four deliverers hold parts no assembler can place yet, as
+        # seed 3 does anyway); see the xfail tests in test_coverage.py and test_bad_input.py.
         if hi - lo < 1e-12 * (hi + lo) or abs(f) < 1e-14:
             break
     return s

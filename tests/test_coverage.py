@@ -110,7 +110,7 @@ def test_local_step_limit_maximises_the_linearised_product():
 
 
 @pytest.mark.xfail(strict=True, reason="a known bug kept for now (see local_step_limit): "
-                   "fixing it makes the a-bridge-3d physics build deadlock on seeds 0 and 3")
+                   "with the fix the a-bridge-3d physics build of seed 0 deadlocks")
 def test_local_step_limit_returns_the_root_itself():
     """Wherever the linearised product has an interior maximum, the step is that root. (The
     loop judges the old step converged but returns the next one, which may fall back to
