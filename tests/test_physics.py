@@ -10,7 +10,6 @@ import hashlib
 import json
 import math
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 
@@ -27,7 +26,7 @@ from trussim.models.parts import quat_mul
 from trussim.models.robots import BIT_GROUND
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from physics_case import GOLDEN, STRUCTURE, run_case
+from physics_case import BRIDGE, GOLDEN, STRUCTURE, run_case
 
 
 @pytest.fixture(scope="module")
@@ -293,28 +292,17 @@ def test_max_time_ends_the_run_with_a_complete_folder(tmp_path):
     assert math.isfinite(s["simulated_time"])
 
 
-BRIDGE_SEEDS = (0, 1)
-
-
 @pytest.fixture(scope="module")
-def bridge_builds(tmp_path_factory):
-    """`make demo`'s whole a-bridge-3d build for two seeds, in two processes at once (about
-    4 minutes on 2 cores): (summary, final pose, events) per seed."""
-    root = tmp_path_factory.mktemp("bridge")
-    procs = {seed: subprocess.Popen(
-        [sys.executable, "-m", "trussim.cli", "build", "a-bridge-3d", "--world", "physics",
-         "--assemblers", "4", "--deliverers", "4", "--seed", str(seed), "--max-time", "9000",
-         "--out", str(root / f"s{seed}"), "--json", "--quiet"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for seed in BRIDGE_SEEDS}
-    out = {}
-    for seed, p in procs.items():
-        stdout, stderr = p.communicate(timeout=1500)
-        assert p.returncode in (0, 1), stderr
-        folder = root / f"s{seed}"
-        events = [json.loads(x) for x in (folder / "events.jsonl").read_text().splitlines()]
-        out[seed] = (json.loads(stdout), json.loads((folder / "final_pose.json").read_text()),
-                     events)
-    return out
+def bridge_builds(request):
+    """`make demo`'s whole a-bridge-3d build for two seeds (physics_case.BridgeBuilds),
+    started by conftest.py when the suite began."""
+    builds = request.config.stash.get(BRIDGE, None)
+    if builds is None:  # collected some other way: start them now
+        from physics_case import BridgeBuilds
+
+        builds = BridgeBuilds(request.getfixturevalue("tmp_path_factory").mktemp("bridge"))
+        request.addfinalizer(builds.stop)
+    return builds.results()
 
 
 @pytest.mark.slow
