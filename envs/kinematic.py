@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,9 +27,13 @@ from trussim.controllers.messages import (
     Command,
     DelivererObservation,
 )
+from trussim.envs import runner
 from trussim.envs.coverage_run import CoverageRun, initial_deployment, run_coverage
 from trussim.envs.ledger import PartLedger
-from trussim.envs.trace import algorithm_row, demand_deviation
+from trussim.envs.runner import Interrupt
+from trussim.envs.summary import BuildFacts, EventLog, shared_summary
+from trussim.envs.trace import algorithm_row, demand_deviation, trace_arrays
+from trussim.envs.world import GO_ON, Progress, Quantity, Step
 from trussim.errors import ConfigError
 from trussim.models.density import Density, target_density
 from trussim.models.truss import Truss
@@ -142,6 +147,15 @@ class KinematicWorld:
         self.types = truss.part_types
         self.depot = depot_position(self.density)
         self.ledger = PartLedger(truss, self.types)
+        self._names = tuple([f"assembler{i}" for i in range(config.assemblers)]
+                            + [f"deliverer{j}" for j in range(config.deliverers)])
+        #: no placement for this long while robots work is a livelock: a hundred trips
+        #: across the site and back, each with an assembly (the longest gap between two
+        #: placements in a build that goes on is a few trips)
+        site = self.density.site
+        diagonal = float(np.linalg.norm(site.upper - site.lower))
+        self.livelock_time = max(1000.0, 100.0 * (2.0 * diagonal / config.speed
+                                                  + config.assembly_time))
 
     def run_coverage(self) -> CoverageRun:
         """The coverage phase alone (Algorithm 1, line 2), from a copy of this world's
@@ -153,21 +167,38 @@ class KinematicWorld:
         return run_coverage(self.coverage, initial, comm_range=cfg.comm_range,
                             max_steps=cfg.coverage_steps)
 
-    def run(self, coverage: CoverageRun | None = None) -> KinematicResult:
-        """The whole build; `coverage`, if given, must be this world's own coverage phase
-        (from `run_coverage` of a world with the same structure, assemblers, communication
-        range, coverage steps and seed): the build is then the same, only faster."""
-        wall0 = time.perf_counter()
+    #: a world's name in its summary
+    name = "kinematic"
+    #: rounds between the runner's health checks: a NaN cannot spread far in 16 rounds, and
+    #: checking every round would cost a tenth of the build's time
+    health_every = 16
+
+    def run(self, coverage: CoverageRun | None = None, *, interrupt: Interrupt | None = None,
+            progress: Callable[[Progress], None] | None = None) -> KinematicResult:
+        """The whole build, driven by the runner; `coverage`, if given, must be this world's
+        own coverage phase (from `run_coverage` of a world with the same structure,
+        assemblers, communication range, coverage steps and seed): the build is then the
+        same, only faster."""
+        self._wall0 = time.perf_counter()
+        initial = initial_deployment(self.density.site, self.depot, self.config.assemblers,
+                                     self.rng)
+        if coverage is not None and (coverage.positions[0].shape != initial.shape
+                                     or not np.array_equal(coverage.positions[0], initial)):
+            raise ConfigError("the coverage phase given to this build started from another "
+                              "deployment (another seed, structure or team size)")
+        self._given = (coverage, initial)
+        return runner.run(self, interrupt=interrupt, progress=progress)
+
+    def begin(self) -> Step:
+        """The coverage phase and the agents; the rounds are `step`'s. (The build's state
+        lives in this method's closures, as it did in the one loop it came from.)"""
+        wall0 = self._wall0
         cfg = self.config
         na, nd = cfg.assemblers, cfg.deliverers
-        initial = initial_deployment(self.density.site, self.depot, na, self.rng)
+        coverage, initial = self._given
         if coverage is None:
             coverage = run_coverage(self.coverage, initial, comm_range=cfg.comm_range,
                                     max_steps=cfg.coverage_steps)
-        elif (coverage.positions[0].shape != initial.shape
-              or not np.array_equal(coverage.positions[0], initial)):
-            raise ConfigError("the coverage phase given to this build started from another "
-                              "deployment (another seed, structure or team size)")
         wall_cov = time.perf_counter() - wall0
         centres = coverage.final_positions.copy()
         t0 = coverage.duration
@@ -187,13 +218,13 @@ class KinematicWorld:
         # what each assembler announced at the end of coverage: its id and virtual centre
         broadcasts = {i: a.broadcast(a_move[i].position) for i, a in enumerate(assemblers)}
         ledger = self.ledger
-        events: list[dict] = []
+        log = EventLog(9)
+        events = log.events
         trace_rows: list[dict] = []
         H_final = cost(coverage.final_masses)
         deviations: list[float] = []
         initial_deviation: float | None = None
         t = t0
-        reason = None
 
         def positions(movers):
             return np.array([m.position for m in movers]).reshape(len(movers), cfg.dim)
@@ -208,7 +239,7 @@ class KinematicWorld:
 
         def event(kind: str, **info) -> None:
             ledger.check()
-            events.append({"t": round(t, 9), "event": kind, **info})
+            log.add(t, kind, **info)
 
         # an agent whose last step changed nothing and whose inputs are the same again would
         # return the same command: reuse it (a pure speed-up; the tests check equal results)
@@ -217,7 +248,11 @@ class KinematicWorld:
         depot_bytes = self.depot.tobytes()
         rounds_here = 0
         moved = True
-        while True:
+
+        def step() -> Step:
+            """One synchronous round at time t, then, if nothing changed, the advance to the
+            next arrival or assembly completion."""
+            nonlocal moved, aa, da, everyone, initial_deviation, rounds_here, t
             # -- one synchronous round at time t ---------------------------------------
             if moved:  # who hears whom changes only when the robots move
                 a_pos = positions(a_move)
@@ -320,14 +355,13 @@ class KinematicWorld:
             changed |= before != after
 
             if ledger.all_placed():
-                reason = None
-                break
+                return Step(True, None)
             if changed:
                 rounds_here += 1
                 if rounds_here > MAX_ROUNDS_PER_INSTANT:
                     reason = f"livelock: robots kept changing their minds at t = {t:.3f} s"
-                    break
-                continue
+                    return Step(True, reason)
+                return GO_ON
             rounds_here = 0
             # -- advance to the next arrival or assembly completion ----------------------
             speed = cfg.speed
@@ -339,10 +373,10 @@ class KinematicWorld:
                 reason = ("stalled: no robot can move or finish a part "
                           f"(depot stock {dict(zip(self.types, stock, strict=True))}, "
                           f"{ledger.placed_count()} of {ledger.total} placed)")
-                break
+                return Step(True, reason)
             if t + dt - t0 > cfg.max_time:
                 reason = f"max-time: {cfg.max_time} s of construction reached"
-                break
+                return Step(True, reason)
             for m in a_move + d_move:
                 m.advance(dt, speed)
             moved = True
@@ -359,41 +393,62 @@ class KinematicWorld:
                           slot=self.truss.slots[slot].key, type=self.rules.type_of[slot])
             record(t)
 
-        record(t)
-        wall = time.perf_counter() - wall0
-        travel = [m.travelled for m in d_move]
-        summary = {
-            "completed": reason is None,
-            **({} if reason is None else {"reason": reason}),
-            "structure": self.truss.name,
-            "world": "kinematic",
-            "policy": cfg.policy,
-            "order": self.rules.order,
-            "assemblers": na,
-            "deliverers": nd,
-            "construction_time": round(t - t0, 9),
-            "coverage_time": round(t0, 9),
-            "coverage_steps": coverage.steps,
-            "coverage_settled": bool(coverage.settled),
-            "final_cost": float(H_final),
-            "relative_spread": float(np.ptp(coverage.final_masses)
-                                     / coverage.final_masses.mean()),
-            "parts_required": ledger.total,
-            "parts_placed": ledger.placed_count(),
-            "parts_lost": ledger.lost_count(),
-            "deliveries": len(deviations),
-            "mean_delivery_travel": float(np.mean(travel)),
-            "initial_demand_deviation": float(initial_deviation or 0.0),
-            "max_demand_deviation": float(max(deviations, default=initial_deviation or 0.0)),
-        }
-        timing = {"wall_s": wall, "coverage_wall_s": wall_cov,
-                  "construction_wall_s": wall - wall_cov, "events": len(events)}
-        trace = _stack(trace_rows)
-        trace["coverage_positions"] = coverage.positions
-        trace["coverage_masses"] = coverage.masses
-        trace["coverage_cost"] = coverage.cost
-        trace["depot"] = self.depot
-        return KinematicResult(summary, events, trace, timing, coverage, self.density)
+            return GO_ON
+
+        def finish(reason: str | None) -> KinematicResult:
+            record(t)
+            wall = time.perf_counter() - wall0
+            travel = [m.travelled for m in d_move]
+            facts = BuildFacts(
+                "kinematic", self.truss.name, cfg.policy, self.rules.order, na, nd,
+                round(t - t0, 9), coverage, H_final, ledger, len(deviations),
+                np.array(travel), initial_deviation, max(deviations) if deviations else None)
+            summary = shared_summary(facts, reason is None, reason)
+            summary["coverage_settled"] = bool(coverage.settled)
+            timing = {"wall_s": wall, "coverage_wall_s": wall_cov,
+                      "construction_wall_s": wall - wall_cov, "events": len(events)}
+            trace = trace_arrays(trace_rows, coverage)
+            trace["depot"] = self.depot
+            return KinematicResult(summary, events, trace, timing, coverage, self.density)
+
+
+
+        def progress() -> Progress:
+            return Progress(ledger.placed_count(), ledger.total, t - t0, log.count("pickup"),
+                            log.count("return"))
+
+        def health() -> Iterator[Quantity]:
+            movers = a_move + d_move
+            names = self._names
+            yield Quantity("position", names, np.array([m.position for m in movers]))
+            goals = [m.goal if m.goal is not None else m.position for m in movers]
+            yield Quantity("goal", names, np.array(goals))
+            yield Quantity("mass", names[:na], np.array([a.mass for a in assemblers]))
+
+        aa = da = everyone = None
+        self._step, self._finish = step, finish
+        self._progress, self._health = progress, health
+        self._movers = (a_move, d_move)
+        if coverage.reason is not None and coverage.reason.startswith("not a partition"):
+            # assemblers that hear no one each claim the whole site and place the same
+            # slots: no build can follow from that
+            return Step(True, coverage.reason)
+        return GO_ON
+
+    def step(self) -> Step:
+        return self._step()
+
+    def finish(self, reason: str | None) -> KinematicResult:
+        return self._finish(reason)
+
+    def progress(self) -> Progress:
+        return self._progress()
+
+    def health(self) -> Iterator[Quantity]:
+        return self._health()
+
+    def fail_robot(self, robot: str) -> None:
+        raise ConfigError(f"cannot fail {robot}: robot failures are not simulated yet")
 
 
 def _bytes(a: np.ndarray | None) -> bytes | None:
@@ -411,8 +466,3 @@ def _set_goal(mover: _Mover, goal: np.ndarray | None) -> bool:
         return False
     mover.goal = goal.copy()
     return True
-
-
-def _stack(rows: list[dict]) -> dict[str, np.ndarray]:
-    keys = rows[0].keys()
-    return {k: np.array([r[k] for r in rows]) for k in keys}

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import mujoco
@@ -40,11 +41,15 @@ from trussim.controllers.messages import (
     DelivererObservation,
 )
 from trussim.controllers.navigation import Box, DriveParams, drive_command, plan_path, wrap
+from trussim.envs import runner
 from trussim.envs.coverage_run import CoverageRun, initial_deployment, run_coverage
 from trussim.envs.ledger import DEPOT, PartLedger
+from trussim.envs.runner import Interrupt
 from trussim.envs.states import StateRecorder, Switch
-from trussim.envs.trace import algorithm_row, demand_deviation
+from trussim.envs.summary import BuildFacts, EventLog, shared_summary
+from trussim.envs.trace import algorithm_row, demand_deviation, trace_arrays
 from trussim.envs.welds import WeldPool, grasp_gate, placement_gate
+from trussim.envs.world import GO_ON, Progress, Quantity, Step
 from trussim.errors import ConfigError
 from trussim.models.density import target_density
 from trussim.models.parts import Pose, align_x_axis
@@ -216,7 +221,7 @@ class PhysicsWorld:
         self.truss = truss
         self.config = config
         self.rng = rng
-        self.progress = progress
+        self.on_progress = progress  # fraction placed, 0..1, now and then
         self.density = target_density(truss, 2)
         self.coverage = EqualMassCoverage(self.density, config.assemblers, CoverageParams())
         self.rules = BuildRules(truss, "connected")
@@ -316,7 +321,29 @@ class PhysicsWorld:
         return Pose.of_body(self.data, self.part_body(part))
 
     # -- the build ----------------------------------------------------------------------------
-    def run(self) -> PhysicsResult:
+    #: the world's name in its summary
+    name = "physics"
+    #: control ticks between the runner's health checks (1 s: a whole MuJoCo state is
+    #: checked; MuJoCo flags a bad position or acceleration itself at every step)
+    health_every = 50
+    #: simulated seconds without a placement, while robots work, that are a livelock (a
+    #: placement that needs many reaches and several places to stand takes minutes)
+    livelock_time = 900.0
+
+    def run(self, *, interrupt: Interrupt | None = None,
+            progress: Callable[[Progress], None] | None = None) -> PhysicsResult:
+        """The whole build, driven by the runner."""
+        if progress is None and self.on_progress is not None:
+            fraction = self.on_progress
+
+            def progress(p: Progress) -> None:
+                fraction(p.placed / p.required)
+        return runner.run(self, interrupt=interrupt, progress=progress)
+
+    def begin(self) -> Step:
+        """Coverage, agents and bodies at rest; the control ticks are `step`'s. (The build's
+        state lives in this method's closures, as it did in the one loop it came from; the
+        physics skills are split out of it in a later step.)"""
         wall0 = time.perf_counter()
         cfg = self.config
         na, nd = cfg.assemblers, cfg.deliverers
@@ -364,7 +391,8 @@ class PhysicsWorld:
         cradle_weld = [r.weld_id for r in D]
         reserved: set[int] = set()
         spare = list(sc.welds.spares)
-        events: list[dict] = []
+        log = EventLog(6)
+        events = log.events
         rows: list[dict] = []
         deviations: list[float] = []
         placement_errors: list[tuple[float, float]] = []
@@ -397,7 +425,7 @@ class PhysicsWorld:
             nonlocal last_progress
             self.ledger.check()
             last_progress = now()
-            events.append({"t": round(now(), 6), "event": kind, **info})
+            log.add(now(), kind, **info)
 
         def deviation() -> float:
             return demand_deviation(assemblers)
@@ -551,7 +579,15 @@ class PhysicsWorld:
         last_xy = np.array([self.base_pose(r)[:2] for r in D])
         # the model and state the first step sees: a run folder replays from them alone
         recorder = StateRecorder(m, d, PHYSICS_SUBSTEPS)
-        while True:
+        bases: list = []
+        a_xy = d_xy = hears_a = hears_d = None
+
+        def step() -> Step:
+            """One control tick: decisions every DECIDE_EVERY ticks, skills, actuation, the
+            physics steps, then the faults and the end that the world itself sees."""
+            nonlocal a_cmds_last, d_cmds_last, finished_at, initial_deviation, last_xy
+            nonlocal max_ee_speed, prev_parts, reason, settle_start, tick, travel, bases
+            nonlocal a_xy, d_xy, hears_a, hears_d
             t = now()
             base_array = d.qpos[base_adr]
             bases = list(base_array)
@@ -982,8 +1018,6 @@ class PhysicsWorld:
             tick += 1
             if self.debug is not None and tick % self.debug_every == 0:
                 self.debug(locals())
-            if self.progress is not None and tick % 250 == 0:
-                self.progress(self.ledger.placed_count() / self.ledger.total)
 
             # -- faults and the end ----------------------------------------------------------
             # MuJoCo flags a bad position, velocity or acceleration itself (and resets the
@@ -1002,78 +1036,104 @@ class PhysicsWorld:
             if reason is None and now() > cfg.max_time:
                 reason = f"max-time: {cfg.max_time} s of simulated time reached"
             if reason is not None:
-                break
+                return Step(True, reason)
             if self.ledger.all_placed() and finished_at is None:
                 finished_at = now()
             if (finished_at is not None and settle_start is None
                     and now() - finished_at >= SETTLE_DELAY):
                 settle_start = d.xpos[part_bodies]
             if finished_at is not None and now() - finished_at >= cfg.settle_time:
-                break
+                return Step(True, None)
+            return GO_ON
 
-        faulted = any(w.number > 0 for w in bad_state)
-        if faulted:
-            # after an unstable step MuJoCo resets the data; report (and record) the state
-            # just before it from a separate MjData, leaving the simulation's own untouched
-            probe = mujoco.MjData(m)
-            probe.qpos[:] = last_good[0]
-            probe.time = last_good[1]
-            probe.eq_active[:] = d.eq_active
-            mujoco.mj_kinematics(m, probe)
-            self.data = probe
-        rows.append(self._row(assemblers, deliverers, centres, H))
-        recorder.frame(tick, self.data)
-        wall = time.perf_counter() - wall0
-        if not faulted:
-            mujoco.mj_forward(m, d)
-        final_pose, max_pos_err, max_ang_err = self._final_pose()
+        def finish(given: str | None) -> PhysicsResult:
+            nonlocal d, reason
+            reason = given
+            faulted = any(w.number > 0 for w in bad_state)
+            if faulted:
+                # after an unstable step MuJoCo resets the data; report (and record) the state
+                # just before it from a separate MjData, leaving the simulation's own untouched
+                probe = mujoco.MjData(m)
+                probe.qpos[:] = last_good[0]
+                probe.time = last_good[1]
+                probe.eq_active[:] = d.eq_active
+                mujoco.mj_kinematics(m, probe)
+                self.data = probe
+            rows.append(self._row(assemblers, deliverers, centres, H))
+            recorder.frame(tick, self.data)
+            wall = time.perf_counter() - wall0
+            if not faulted:
+                mujoco.mj_forward(m, d)
+            final_pose, max_pos_err, max_ang_err = self._final_pose()
+            d = self.data
+            settle_move = None
+            if settle_start is not None:
+                end = d.xpos[part_bodies]
+                settle_move = float(np.linalg.norm(end - settle_start, axis=1).max())
+            completed = reason is None and self.ledger.all_placed()
+            sim_steps = tick * PHYSICS_SUBSTEPS
+            facts = BuildFacts(
+                "physics", self.truss.name, cfg.policy, self.rules.order, na, nd,
+                round((finished_at if finished_at else now()), 6), coverage, H, self.ledger,
+                len(deviations), travel, initial_deviation,
+                max(deviations) if deviations else None)
+            summary = {
+                **shared_summary(facts, completed, reason),
+                "max_position_error_mm": round(1e3 * max_pos_err, 4),
+                "max_angle_error_deg": round(max_ang_err, 4),
+                "max_placement_gate_error_mm": round(1e3 * max((e[0] for e in placement_errors),
+                                                               default=0.0), 4),
+                "settle_movement_mm": None if settle_move is None else round(1e3 * settle_move, 4),
+                **tally,
+                "simulated_time": round(now(), 6),
+                "physics_steps": sim_steps,
+            }
+            timing = {"wall_s": wall, "steps_per_s": sim_steps / max(wall, 1e-9),
+                      "realtime_factor": now() / max(wall, 1e-9),
+                      "max_part_speed_seen": max_ee_speed}
+            trace = trace_arrays(rows, coverage)
+            return PhysicsResult(summary, events, trace, recorder.arrays(), recorder.scene_mjb,
+                                 final_pose, timing, coverage, self.scene)
+
+        def progress() -> Progress:
+            return Progress(self.ledger.placed_count(), self.ledger.total, now(),
+                            log.count("pickup"), log.count("return"))
+
+        self._step, self._finish, self._progress = step, finish, progress
+        self._commands = (arm_cmd, arm_goal, a_goal, d_goal, assemblers)
+        self._owners = _owners(m, sc, self.slot_keys)
+        if coverage.reason is not None and coverage.reason.startswith("not a partition"):
+            return Step(True, coverage.reason)
+        return GO_ON
+
+    def step(self) -> Step:
+        return self._step()
+
+    def finish(self, reason: str | None) -> PhysicsResult:
+        return self._finish(reason)
+
+    def progress(self) -> Progress:
+        return self._progress()
+
+    def health(self) -> Iterator[Quantity]:
         d = self.data
-        settle_move = None
-        if settle_start is not None:
-            end = d.xpos[part_bodies]
-            settle_move = float(np.linalg.norm(end - settle_start, axis=1).max())
-        completed = reason is None and self.ledger.all_placed()
-        sim_steps = tick * PHYSICS_SUBSTEPS
-        summary = {
-            "completed": completed,
-            **({} if completed else {"reason": reason or "unfinished"}),
-            "structure": self.truss.name,
-            "world": "physics",
-            "policy": cfg.policy,
-            "order": self.rules.order,
-            "assemblers": na,
-            "deliverers": nd,
-            "construction_time": round((finished_at if finished_at else now()), 6),
-            "coverage_time": round(coverage.duration, 9),
-            "coverage_steps": coverage.steps,
-            "relative_spread": float(np.ptp(coverage.final_masses)
-                                     / coverage.final_masses.mean()),
-            "final_cost": float(H),
-            "parts_required": self.ledger.total,
-            "parts_placed": self.ledger.placed_count(),
-            "parts_lost": self.ledger.lost_count(),
-            "deliveries": len(deviations),
-            "mean_delivery_travel": float(np.mean(travel)),
-            "initial_demand_deviation": float(initial_deviation or 0.0),
-            "max_demand_deviation": float(max(deviations, default=initial_deviation or 0.0)),
-            "max_position_error_mm": round(1e3 * max_pos_err, 4),
-            "max_angle_error_deg": round(max_ang_err, 4),
-            "max_placement_gate_error_mm": round(1e3 * max((e[0] for e in placement_errors),
-                                                           default=0.0), 4),
-            "settle_movement_mm": None if settle_move is None else round(1e3 * settle_move, 4),
-            **tally,
-            "simulated_time": round(now(), 6),
-            "physics_steps": sim_steps,
-        }
-        timing = {"wall_s": wall, "steps_per_s": sim_steps / max(wall, 1e-9),
-                  "realtime_factor": now() / max(wall, 1e-9),
-                  "max_part_speed_seen": max_ee_speed}
-        trace = {k: np.array([r[k] for r in rows]) for k in rows[0]} if rows else {}
-        trace["coverage_positions"] = coverage.positions
-        trace["coverage_masses"] = coverage.masses
-        trace["coverage_cost"] = coverage.cost
-        return PhysicsResult(summary, events, trace, recorder.arrays(), recorder.scene_mjb,
-                             final_pose, timing, coverage, self.scene)
+        qpos_owner, dof_owner, act_owner = self._owners
+        yield Quantity("MuJoCo qpos", qpos_owner, d.qpos)
+        yield Quantity("MuJoCo qvel", dof_owner, d.qvel)
+        yield Quantity("MuJoCo control", act_owner, d.ctrl)
+        arm_cmd, arm_goal, a_goal, d_goal, assemblers = self._commands
+        names = tuple(f"assembler{i}" for i in range(len(arm_cmd)))
+        yield Quantity("arm command", names, np.array(arm_cmd))
+        yield Quantity("arm target", names, np.array(arm_goal))
+        yield Quantity("mass", names, np.array([a.mass for a in assemblers]))
+        for owner, goals in (("assembler", a_goal), ("deliverer", d_goal)):
+            for k, g in enumerate(goals):
+                if g is not None:
+                    yield Quantity("goal", (f"{owner}{k}",), np.asarray(g, dtype=float))
+
+    def fail_robot(self, robot: str) -> None:
+        raise ConfigError(f"cannot fail {robot}: robot failures are not simulated yet")
+
 
     # -- helpers -------------------------------------------------------------------------------
     def slot_target(self, slot: int) -> tuple[np.ndarray, np.ndarray | None]:
@@ -1242,3 +1302,29 @@ def _settled(cmd: np.ndarray, goal: np.ndarray, q: np.ndarray) -> bool:
     """The rate-limited command has reached the goal and the joints have come to it (a
     loaded arm sags a little below its servo targets: the gates, not this, judge accuracy)."""
     return bool(np.abs(cmd - goal).max() < 1e-9 and np.abs(q - goal).max() < SETTLE_TOL)
+
+
+def _owners(m: mujoco.MjModel, scene: Scene, slot_keys: list[str]
+            ) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
+    """Whose each qpos, qvel and control entry is (a robot, a part, or the scene), for the
+    health check's reasons."""
+    root_name = {}
+    for r in scene.robot_indices:
+        root_name[int(m.body_rootid[r.base_body_id])] = f"{r.kind}{r.index}"
+    for key in slot_keys:
+        root_name[int(m.body_rootid[scene.parts[key].body_id])] = f"part {key}"
+    qpos = ["the scene"] * m.nq
+    dof = ["the scene"] * m.nv
+    joint = []
+    for j in range(m.njnt):
+        name = root_name.get(int(m.body_rootid[m.jnt_bodyid[j]]), "the scene")
+        joint.append(name)
+        q0 = int(m.jnt_qposadr[j])
+        q1 = int(m.jnt_qposadr[j + 1]) if j + 1 < m.njnt else m.nq
+        v0 = int(m.jnt_dofadr[j])
+        v1 = int(m.jnt_dofadr[j + 1]) if j + 1 < m.njnt else m.nv
+        qpos[q0:q1] = [name] * (q1 - q0)
+        dof[v0:v1] = [name] * (v1 - v0)
+    act = [joint[int(m.actuator_trnid[a, 0])] if m.actuator_trntype[a] == 0 else "the scene"
+           for a in range(m.nu)]
+    return tuple(qpos), tuple(dof), tuple(act)

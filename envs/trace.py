@@ -37,6 +37,15 @@ def algorithm_row(t: float, positions: np.ndarray, assemblers, deliverers,
     }
 
 
+def trace_arrays(rows: list[dict], coverage) -> dict[str, np.ndarray]:
+    """trace.npz's arrays: the frames stacked, then the coverage phase."""
+    trace = {k: np.array([r[k] for r in rows]) for k in rows[0]} if rows else {}
+    trace["coverage_positions"] = coverage.positions
+    trace["coverage_masses"] = coverage.masses
+    trace["coverage_cost"] = coverage.cost
+    return trace
+
+
 def write_trace(arrays: dict[str, np.ndarray], path) -> None:
     """trace.npz, compressed, in a fixed entry order (equal runs, equal bytes)."""
     write_npz(path, {k: arrays[k] for k in sorted(arrays)})

@@ -1,0 +1,83 @@
+"""What the runner needs of a world: both the kinematic and the physics world implement it.
+
+A world owns its bodies and its clock and carries out what its agents decide; the runner
+(:mod:`trussim.envs.runner`) owns the run: when it starts, when it ends and why, its health
+checks, interrupts and progress. One step is the world's own unit of time: an event-driven
+round in the kinematic world, a 20 ms control tick in the physics world.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Step:
+    """What one step of a world ended with: go on, or the run is over (reason None: the
+    structure is complete)."""
+
+    over: bool = False
+    reason: str | None = None
+
+
+GO_ON = Step()
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Where a build stands: what the runner shows and what its livelock rule watches."""
+
+    placed: int
+    required: int
+    sim_time: float  # s of simulated time since the build started
+    pickups: int  # parts taken from the depot so far
+    returns: int  # parts brought back to the depot so far
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """Numbers that must stay finite: row k of `values` belongs to `owners[k]` (a robot, a
+    part or the scene), so that a bad value is reported with whose it is."""
+
+    name: str
+    owners: tuple[str, ...]
+    values: np.ndarray
+
+
+class World(Protocol):
+    """A world as the runner drives it."""
+
+    #: the world's name in the summary ("kinematic", "physics")
+    name: str
+    #: steps between health checks (a check of a whole MuJoCo state every tick costs time)
+    health_every: int
+    #: simulated seconds without a placement, while robots work, that are a livelock
+    livelock_time: float
+
+    def begin(self) -> Step:
+        """The coverage phase, the agents and the first observations; a Step that is over
+        if the build cannot start (the assemblers' regions are no partition)."""
+        ...
+
+    def step(self) -> Step:
+        """Observe, decide, route messages, carry commands out and advance time."""
+        ...
+
+    def progress(self) -> Progress:
+        ...
+
+    def health(self) -> Iterator[Quantity]:
+        """Every position, mass, command and state value the run depends on."""
+        ...
+
+    def fail_robot(self, robot: str) -> None:
+        """Take a robot out of the build (Section IV of the paper; not yet simulated)."""
+        ...
+
+    def finish(self, reason: str | None):
+        """The result (summary, events, trace, ...) of a run that ended with `reason`."""
+        ...
