@@ -104,6 +104,10 @@ def run(world: World, *, interrupt: Interrupt | None = None,
         step = _guarded(world, world.step)
         n += 1
         if step.over:
+            if step.reason is not None and step.reason.startswith("fault"):
+                found = health_reason(world)  # a non-finite value the world's own check
+                if found is not None:  # could not attribute: whose it is comes first
+                    step = Step(True, f"{found}; {step.reason}")
             break
         if interrupt is not None and interrupt.requested:
             step = Step(True, INTERRUPTED)

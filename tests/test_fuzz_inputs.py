@@ -269,9 +269,6 @@ def test_cli_subprocess_flag_sets(tmp_path_factory, flags):
     judge(proc.returncode, proc.stdout, proc.stderr, folder)
 
 
-@pytest.mark.xfail(strict=True, raises=InternalError, reason="issue 12: assemblers that hear "
-                   "no one each own the whole site, two place the same slot, the ledger raises "
-                   "ConservationError; the run should end incomplete with the coverage reason")
 def test_build_with_assemblers_out_of_earshot(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "tri.toml").write_text(tri())

@@ -24,8 +24,10 @@ from trussim.envs.runfolder import (
     write_events,
     write_run_folder,
 )
+from trussim.envs.runner import Interrupt
 from trussim.envs.states import write_states
 from trussim.envs.trace import write_trace
+from trussim.envs.world import Progress
 from trussim.errors import ConfigError
 from trussim.limits import Limits, make_limits
 from trussim.machine import machine
@@ -185,15 +187,22 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
     return run_build(plan, checks.callback("progress", progress))  # type: ignore[arg-type]
 
 
-def run_build(plan: BuildPlan, progress: Callable[[float], None] | None = None) -> dict:
-    """Carry out a checked build."""
+def run_build(plan: BuildPlan, progress: Callable[[float], None] | None = None, *,
+              report: Callable[[Progress], None] | None = None,
+              interrupt: Interrupt | None = None) -> dict:
+    """Carry out a checked build. Once it has started, it ends with a summary and (with
+    `out`) a complete run folder however it ends: a fault, a livelock, an error inside
+    trussim, or `interrupt` requested (reason ``interrupted``). `progress` is given the
+    fraction placed now and then, `report` each :class:`Progress` the runner sees."""
     truss, seed, config, out = plan.truss, plan.seed, plan.config, plan.out
     if plan.world == "physics":
         return _build_physics(truss, assemblers=config.assemblers,
                               deliverers=config.deliverers, comm_range=config.comm_range,
                               policy=config.policy, order=config.order, seed=seed,
-                              max_time=config.max_time, out=out, progress=progress)
-    result = KinematicWorld(truss, config, np.random.default_rng(seed)).run()
+                              max_time=config.max_time, out=out, progress=progress,
+                              report=report, interrupt=interrupt)
+    result = KinematicWorld(truss, config, np.random.default_rng(seed)).run(
+        interrupt=interrupt, progress=report)
     summary = dict(result.summary, seed=seed)
     if out is not None:
         _write_run(out, truss, "kinematic", seed, config, summary, result)
@@ -224,7 +233,9 @@ def _write_run(out, truss: Truss, world: str, seed: int, config, summary: dict, 
 
 def _build_physics(truss: Truss, *, assemblers: int, deliverers: int, comm_range: float,
                    policy: str, order: str, seed: int, max_time: float,
-                   out: str | os.PathLike | None, progress) -> dict:
+                   out: str | os.PathLike | None, progress,
+                   report: Callable[[Progress], None] | None = None,
+                   interrupt: Interrupt | None = None) -> dict:
     from trussim.envs.physics import CONTROL_DT, PhysicsConfig, PhysicsWorld
     from trussim.models.robots import TIMESTEP
 
@@ -233,7 +244,14 @@ def _build_physics(truss: Truss, *, assemblers: int, deliverers: int, comm_range
     if out is not None:
         check_out_dir(out)
     world = PhysicsWorld(truss, config, np.random.default_rng(seed), progress=progress)
-    result = world.run()
+    if report is not None and progress is not None:
+        fraction = progress
+
+        def both(p: Progress) -> None:
+            report(p)
+            fraction(p.placed / p.required)
+        report = both
+    result = world.run(interrupt=interrupt, progress=report)
     summary = dict(result.summary, seed=seed)
     if out is not None:
 

@@ -10,8 +10,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
+import threading
 import warnings
+from collections.abc import Iterator
 from contextlib import contextmanager
 
 from trussim.checks import float_from_text, int_from_text
@@ -19,6 +22,7 @@ from trussim.errors import InternalError, TrussimError
 from trussim.limits import limits_help, parse_limit_flags
 
 EXIT_OK, EXIT_INCOMPLETE, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report a command ended by Ctrl-C
 
 
 class _Parser(argparse.ArgumentParser):
@@ -116,7 +120,9 @@ def make_parser() -> argparse.ArgumentParser:
                        help="run folder, new, empty or an earlier run's (default: "
                             "runs/<structure>-<world>-s<seed>, the name reduced to [A-Za-z0-9._-])")
     build.add_argument("--json", action="store_true", help="print the summary as JSON")
-    build.add_argument("--quiet", action="store_true", help="no progress bar")
+    build.add_argument("--quiet", action="store_true",
+                       help="no progress line on stderr (one updating line on a terminal, "
+                            "a line a minute otherwise)")
     _add_limit(build)
     from trussim.render.commands import add_commands
 
@@ -229,6 +235,8 @@ def _build(args, out) -> int:
 
     from trussim.api import plan_build, run_build
     from trussim.envs.runfolder import check_out_dir, default_run_dir
+    from trussim.envs.runner import INTERRUPTED
+    from trussim.progress import ProgressLine
 
     plan = plan_build(args.structure, world=args.world, assemblers=_int(args.assemblers),
                       deliverers=_int(args.deliverers),
@@ -240,8 +248,20 @@ def _build(args, out) -> int:
     run_dir = args.out if args.out is not None else \
         default_run_dir(plan.truss.name, plan.world, plan.seed)
     plan = replace(plan, out=check_out_dir(run_dir))
-    show_bar = not args.quiet and not args.json and sys.stderr.isatty()
-    summary = run_build(plan, progress=_progress_bar if show_bar else None)
+    line = None if args.quiet else ProgressLine(sys.stderr)
+    try:
+        with _interrupts() as interrupt:
+            summary = run_build(plan, report=line, interrupt=interrupt)
+    finally:
+        if line is not None:
+            line.close()
+    if summary.get("reason") == INTERRUPTED:
+        sys.stdout.flush()
+        sys.stderr.write(f"trussim build: interrupted after {summary['construction_time']:.1f} s "
+                         f"of construction, {summary['parts_placed']}/"
+                         f"{summary['parts_required']} parts placed; run folder: "
+                         f"{one_line(str(run_dir))}\n")
+        return EXIT_INTERRUPTED
     if args.json:
         out.write(json.dumps(summary, sort_keys=True) + "\n")
     else:
@@ -253,13 +273,28 @@ def _build(args, out) -> int:
     return EXIT_OK if summary["completed"] else EXIT_INCOMPLETE
 
 
-def _progress_bar(fraction: float) -> None:
-    width = 30
-    filled = round(width * fraction)
-    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {100 * fraction:5.1f}%")
-    if fraction >= 1.0:
-        sys.stderr.write("\n")
-    sys.stderr.flush()
+@contextmanager
+def _interrupts() -> Iterator:
+    """A first SIGINT asks the run to end at its next step (it writes its folder with reason
+    ``interrupted``); a second raises KeyboardInterrupt at once, which leaves --out as it
+    was (write_run_folder puts the earlier run back)."""
+    from trussim.envs.runner import Interrupt
+
+    interrupt = Interrupt()
+    if threading.current_thread() is not threading.main_thread():
+        yield interrupt  # signals reach the main thread only: nothing to install
+        return
+
+    def handle(signum, frame) -> None:
+        if interrupt.requested:
+            raise KeyboardInterrupt
+        interrupt.requested = True
+
+    previous = signal.signal(signal.SIGINT, handle)
+    try:
+        yield interrupt
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _bench_number(convert, what: str):
@@ -325,6 +360,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with _held_messages() if args.command not in _NO_MUJOCO else _plain() as held:
             code = COMMANDS[args.command](args, sys.stdout)
+    except KeyboardInterrupt:
+        sys.stdout.flush()
+        what = ("by a second interrupt; nothing written, --out left as it was"
+                if args.command == "build" else "by an interrupt")
+        sys.stderr.write(f"trussim {args.command}: aborted {what}\n")
+        return EXIT_INTERRUPTED
     except InternalError:
         raise
     except TrussimError as exc:
