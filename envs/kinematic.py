@@ -33,7 +33,7 @@ from trussim.envs.ledger import PartLedger
 from trussim.envs.runner import Interrupt
 from trussim.envs.summary import BuildFacts, EventLog, shared_summary
 from trussim.envs.trace import algorithm_row, demand_deviation, trace_arrays
-from trussim.envs.world import GO_ON, Progress, Quantity, Step
+from trussim.envs.world import GO_ON, Progress, Quantity, Step, Team
 from trussim.errors import ConfigError
 from trussim.models.density import Density, target_density
 from trussim.models.truss import Truss
@@ -179,6 +179,12 @@ class KinematicWorld:
         own coverage phase (from `run_coverage` of a world with the same structure,
         assemblers, communication range, coverage steps and seed): the build is then the
         same, only faster."""
+        self.prepare(coverage)
+        return runner.run(self, interrupt=interrupt, progress=progress)
+
+    def prepare(self, coverage: CoverageRun | None = None) -> None:
+        """Deploy the assemblers and check a coverage phase given: what `begin` starts
+        from (a ConfigError here is bad input, before the run starts)."""
         self._wall0 = time.perf_counter()
         initial = initial_deployment(self.density.site, self.depot, self.config.assemblers,
                                      self.rng)
@@ -187,7 +193,6 @@ class KinematicWorld:
             raise ConfigError("the coverage phase given to this build started from another "
                               "deployment (another seed, structure or team size)")
         self._given = (coverage, initial)
-        return runner.run(self, interrupt=interrupt, progress=progress)
 
     def begin(self) -> Step:
         """The coverage phase and the agents; the rounds are `step`'s. (The build's state
@@ -249,11 +254,10 @@ class KinematicWorld:
         rounds_here = 0
         moved = True
 
-        def step() -> Step:
-            """One synchronous round at time t, then, if nothing changed, the advance to the
-            next arrival or assembly completion."""
-            nonlocal moved, aa, da, everyone, initial_deviation, rounds_here, t
-            # -- one synchronous round at time t ---------------------------------------
+        def observe_assemblers() -> list[AssemblerObservation | None]:
+            """What each assembler senses and hears in range at time t; None for one whose
+            inputs are those of its last, settled step (it would decide the same again)."""
+            nonlocal moved, aa, da, everyone, before
             if moved:  # who hears whom changes only when the robots move
                 a_pos = positions(a_move)
                 d_pos = positions(d_move)
@@ -263,7 +267,7 @@ class KinematicWorld:
                 everyone = bool(aa.all() and da.all())  # the usual case: all within range
                 moved = False
             before = [a.state for a in assemblers] + [d.state for d in deliverers]
-            a_cmds: list[Command] = []
+            out: list[AssemblerObservation | None] = []
             all_bc = [broadcasts[j] for j in range(na)]
             for i, agent in enumerate(assemblers):
                 near = ([b for j, b in enumerate(all_bc) if j != i] if everyone else
@@ -271,27 +275,39 @@ class KinematicWorld:
                 sig = (a_move[i].position.tobytes(), _bytes(a_move[i].goal), a_held[i],
                        a_received[i], a_placed[i], tuple(map(id, near)))
                 if not inbox[i] and a_memo[i] is not None and a_memo[i][0] == sig:
-                    a_cmds.append(a_memo[i][1])  # same inputs, settled agent: same command
+                    out.append(None)  # same inputs, settled agent: same command
                     continue
-                obs = AssemblerObservation(
+                out.append(AssemblerObservation(
                     id=i, time=t, position=a_move[i].position.copy(),
                     goal=None if a_move[i].goal is None else a_move[i].goal.copy(),
                     arrived=a_move[i].arrived(), held=a_held[i], received_from=a_received[i],
-                    placed_slot=a_placed[i], inbox=tuple(inbox[i]), heard=tuple(near))
+                    placed_slot=a_placed[i], inbox=tuple(inbox[i]), heard=tuple(near)))
                 inbox[i] = []
                 a_received[i] = None
                 a_placed[i] = None
-                state = agent.state
-                cmd = agent.step(obs)
+                a_sig[i], a_state[i] = sig, agent.state
+            return out
+
+        def command_assemblers(cmds: list[Command | None]) -> None:
+            """The assemblers' commands (a remembered one where None), their broadcasts."""
+            nonlocal a_cmds, a_bc, initial_deviation
+            a_cmds = []
+            for i, cmd in enumerate(cmds):
+                if cmd is None:
+                    a_cmds.append(a_memo[i][1])
+                    continue
                 a_cmds.append(cmd)
-                a_memo[i] = (sig, cmd) if agent.state is state else None
+                a_memo[i] = (a_sig[i], cmd) if assemblers[i].state is a_state[i] else None
             for i, c in enumerate(a_cmds):
                 broadcasts[i] = c.broadcast
             a_bc = [broadcasts[i] for i in range(na)]
             if initial_deviation is None:
                 initial_deviation = deviation()
                 record(t)
-            d_cmds: list[Command] = []
+
+        def observe_deliverers() -> list[DelivererObservation | None]:
+            """What each deliverer senses and hears (the assemblers' new broadcasts)."""
+            out: list[DelivererObservation | None] = []
             for j, agent in enumerate(deliverers):
                 p = d_move[j].position
                 near = list(a_bc) if everyone else [broadcasts[i] for i in np.flatnonzero(da[j])]
@@ -300,19 +316,32 @@ class KinematicWorld:
                 sig = (p.tobytes(), _bytes(d_move[j].goal), carrying,
                        ledger.stock() if at_depot else None, tuple(map(id, near)))
                 if d_memo[j] is not None and d_memo[j][0] == sig:
-                    d_cmds.append(d_memo[j][1])
+                    out.append(None)
                     continue
-                obs = DelivererObservation(
+                out.append(DelivererObservation(
                     id=j, time=t, position=p.copy(),
                     goal=None if d_move[j].goal is None else d_move[j].goal.copy(),
                     arrived=d_move[j].arrived(), carrying=carrying,
                     at_depot=at_depot, depot_stock=ledger.stock() if at_depot else None,
-                    heard=tuple(near))
-                state = agent.state
-                cmd = agent.step(obs)
-                d_cmds.append(cmd)
-                d_memo[j] = (sig, cmd) if agent.state is state and not cmd.messages else None
+                    heard=tuple(near)))
+                d_sig[j], d_state[j] = sig, agent.state
+            return out
 
+        def command_deliverers(cmds: list[Command | None]) -> None:
+            nonlocal d_cmds
+            d_cmds = []
+            for j, cmd in enumerate(cmds):
+                if cmd is None:
+                    d_cmds.append(d_memo[j][1])
+                    continue
+                d_cmds.append(cmd)
+                d_memo[j] = ((d_sig[j], cmd) if deliverers[j].state is d_state[j]
+                             and not cmd.messages else None)
+
+        def advance() -> Step:
+            """The world carries the commands out; if nothing changed, it advances to the
+            next arrival or assembly completion."""
+            nonlocal rounds_here, t, moved
             changed = any(c.messages for c in d_cmds)
             # -- the world carries the commands out --------------------------------------
             for i, c in enumerate(a_cmds):
@@ -426,7 +455,20 @@ class KinematicWorld:
             yield Quantity("mass", names[:na], np.array([a.mass for a in assemblers]))
 
         aa = da = everyone = None
-        self._step, self._finish = step, finish
+        before: list = []
+        a_cmds: list[Command] = []
+        d_cmds: list[Command] = []
+        a_bc: list = []
+        a_sig: list = [None] * na  # an agent's inputs and state when it last decided
+        a_state: list = [None] * na
+        d_sig: list = [None] * nd
+        d_state: list = [None] * nd
+        self._observe = {Team.ASSEMBLERS: observe_assemblers,
+                         Team.DELIVERERS: observe_deliverers}
+        self._command = {Team.ASSEMBLERS: command_assemblers,
+                         Team.DELIVERERS: command_deliverers}
+        self._agents = {Team.ASSEMBLERS: assemblers, Team.DELIVERERS: deliverers}
+        self._advance, self._finish = advance, finish
         self._progress, self._health = progress, health
         self._movers = (a_move, d_move)
         if coverage.reason is not None and coverage.reason.startswith("not a partition"):
@@ -435,8 +477,17 @@ class KinematicWorld:
             return Step(True, coverage.reason)
         return GO_ON
 
-    def step(self) -> Step:
-        return self._step()
+    def agents(self, team: Team) -> list:
+        return self._agents[team]
+
+    def observe(self, team: Team) -> list:
+        return self._observe[team]()
+
+    def command(self, team: Team, commands: list) -> None:
+        self._command[team](commands)
+
+    def advance(self) -> Step:
+        return self._advance()
 
     def finish(self, reason: str | None) -> KinematicResult:
         return self._finish(reason)

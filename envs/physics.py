@@ -49,7 +49,7 @@ from trussim.envs.states import StateRecorder, Switch
 from trussim.envs.summary import BuildFacts, EventLog, shared_summary
 from trussim.envs.trace import algorithm_row, demand_deviation, trace_arrays
 from trussim.envs.welds import WeldPool, grasp_gate, placement_gate
-from trussim.envs.world import GO_ON, Progress, Quantity, Step
+from trussim.envs.world import GO_ON, Progress, Quantity, Step, Team
 from trussim.errors import ConfigError
 from trussim.models.density import target_density
 from trussim.models.parts import Pose, align_x_axis
@@ -581,13 +581,15 @@ class PhysicsWorld:
         recorder = StateRecorder(m, d, PHYSICS_SUBSTEPS)
         bases: list = []
         a_xy = d_xy = hears_a = hears_d = None
+        t = 0.0
+        decide = True
+        a_cmds: list[Command] = []
+        d_cmds: list[Command] = []
 
-        def step() -> Step:
-            """One control tick: decisions every DECIDE_EVERY ticks, skills, actuation, the
-            physics steps, then the faults and the end that the world itself sees."""
-            nonlocal a_cmds_last, d_cmds_last, finished_at, initial_deviation, last_xy
-            nonlocal max_ee_speed, prev_parts, reason, settle_start, tick, travel, bases
-            nonlocal a_xy, d_xy, hears_a, hears_d
+        def observe_assemblers() -> list[AssemblerObservation | None]:
+            """The tick's sensing; on a decision tick, what each assembler senses and hears
+            in range (None on the other ticks: the last commands stand)."""
+            nonlocal t, bases, travel, last_xy, decide, a_xy, d_xy, hears_a, hears_d
             t = now()
             base_array = d.qpos[base_adr]
             bases = list(base_array)
@@ -606,9 +608,10 @@ class PhysicsWorld:
                 r2 = cfg.comm_range
                 hears_a = np.linalg.norm(a_xy[:, None] - a_xy[None], axis=2) <= r2
                 hears_d = np.linalg.norm(d_xy[:, None] - a_xy[None], axis=2) <= r2
-            # -- observations and decisions (same agents as the kinematic world) ------------
-            a_cmds = a_cmds_last if not decide else []
-            for i, agent in enumerate(assemblers if decide else ()):
+            if not decide:
+                return [None] * na
+            out: list[AssemblerObservation | None] = []
+            for i in range(na):
                 near = [broadcasts[j] for j in np.flatnonzero(hears_a[i]) if j != i]
                 busy = proc[i] is not None
                 # arrived at the place to stand for this very goal: until the world has
@@ -623,13 +626,22 @@ class PhysicsWorld:
                     held=a_held[i], received_from=a_received[i], placed_slot=a_placed[i],
                     inbox=tuple(inbox[i]), heard=tuple(near))
                 inbox[i], a_received[i], a_placed[i] = [], None, None
-                a_cmds.append(agent.step(obs))
+                out.append(obs)
+            return out
+
+        def command_assemblers(cmds: list[Command | None]) -> None:
+            nonlocal a_cmds, initial_deviation
+            a_cmds = a_cmds_last if not decide else list(cmds)
             for i, c in enumerate(a_cmds):
                 broadcasts[i] = c.broadcast
             if initial_deviation is None:
                 initial_deviation = deviation()
-            d_cmds = d_cmds_last if not decide else []
-            for j, agent in enumerate(deliverers if decide else ()):
+
+        def observe_deliverers() -> list[DelivererObservation | None]:
+            if not decide:
+                return [None] * nd
+            out: list[DelivererObservation | None] = []
+            for j in range(nd):
                 k = na + j
                 near = [broadcasts[i] for i in np.flatnonzero(hears_d[j])]
                 at_depot = self.depot_area.contains(d_xy[j]) or bool(
@@ -641,11 +653,21 @@ class PhysicsWorld:
                     id=j, time=t, position=d_xy[j].copy(), goal=d_goal[j], arrived=arrived,
                     carrying=self.ledger.carried_type(j), at_depot=at_depot,
                     depot_stock=self.ledger.stock() if at_depot else None, heard=tuple(near))
-                d_cmds.append(agent.step(obs))
+                out.append(obs)
+            return out
+
+        def command_deliverers(cmds: list[Command | None]) -> None:
+            nonlocal d_cmds, a_cmds_last, d_cmds_last
+            d_cmds = d_cmds_last if not decide else list(cmds)
             for c in d_cmds if decide else ():
                 for to, msg in c.messages:
                     inbox[to].append(msg)
             a_cmds_last, d_cmds_last = a_cmds, d_cmds
+
+        def advance() -> Step:
+            """Commands to bodies, skills, actuation, the physics steps, then the faults
+            and the end that the world itself sees."""
+            nonlocal finished_at, max_ee_speed, prev_parts, reason, settle_start, tick
 
             # -- commands to bodies ---------------------------------------------------------------
             for i, c in enumerate(a_cmds):
@@ -1099,15 +1121,29 @@ class PhysicsWorld:
             return Progress(self.ledger.placed_count(), self.ledger.total, now(),
                             log.count("pickup"), log.count("return"))
 
-        self._step, self._finish, self._progress = step, finish, progress
+        self._observe = {Team.ASSEMBLERS: observe_assemblers,
+                         Team.DELIVERERS: observe_deliverers}
+        self._command = {Team.ASSEMBLERS: command_assemblers,
+                         Team.DELIVERERS: command_deliverers}
+        self._agents = {Team.ASSEMBLERS: assemblers, Team.DELIVERERS: deliverers}
+        self._advance, self._finish, self._progress = advance, finish, progress
         self._commands = (arm_cmd, arm_goal, a_goal, d_goal, assemblers)
         self._owners = _owners(m, sc, self.slot_keys)
         if coverage.reason is not None and coverage.reason.startswith("not a partition"):
             return Step(True, coverage.reason)
         return GO_ON
 
-    def step(self) -> Step:
-        return self._step()
+    def agents(self, team: Team) -> list:
+        return self._agents[team]
+
+    def observe(self, team: Team) -> list:
+        return self._observe[team]()
+
+    def command(self, team: Team, commands: list) -> None:
+        self._command[team](commands)
+
+    def advance(self) -> Step:
+        return self._advance()
 
     def finish(self, reason: str | None) -> PhysicsResult:
         return self._finish(reason)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trussim.envs.world import Progress, Step, World
+from trussim.envs.world import Progress, Step, Team, World
 from trussim.errors import InternalError, TrussimError
 
 INTERRUPTED = "interrupted"
@@ -101,7 +101,7 @@ def run(world: World, *, interrupt: Interrupt | None = None,
     every = max(1, int(world.health_every))
     n = 0
     while not step.over:
-        step = _guarded(world, world.step)
+        step = _guarded(world, lambda: _round(world))
         n += 1
         if step.over:
             if step.reason is not None and step.reason.startswith("fault"):
@@ -121,6 +121,17 @@ def run(world: World, *, interrupt: Interrupt | None = None,
             elif progress is not None:
                 progress(p)
     return world.finish(step.reason)
+
+
+def _round(world: World) -> Step:
+    """Each team observes and decides (assemblers first, so that deliverers hear their new
+    broadcasts), then the world acts and advances."""
+    for team in Team:
+        agents = world.agents(team)
+        observations = world.observe(team)
+        world.command(team, [None if obs is None else agents[k].step(obs)
+                             for k, obs in enumerate(observations)])
+    return world.advance()
 
 
 def _guarded(world: World, call: Callable[[], Step]) -> Step:

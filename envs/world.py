@@ -10,9 +10,18 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass
+from enum import Enum
 from typing import Protocol
 
 import numpy as np
+
+
+class Team(Enum):
+    """The two kinds of robot, in the order they decide in each round: deliverers hear what
+    the assemblers have just broadcast."""
+
+    ASSEMBLERS = "assemblers"
+    DELIVERERS = "deliverers"
 
 
 @dataclass(frozen=True)
@@ -63,8 +72,24 @@ class World(Protocol):
         if the build cannot start (the assemblers' regions are no partition)."""
         ...
 
-    def step(self) -> Step:
-        """Observe, decide, route messages, carry commands out and advance time."""
+    def agents(self, team: Team) -> list:
+        """The team's agents (AssemblerAgent, DelivererAgent): the runner makes them
+        decide."""
+        ...
+
+    def observe(self, team: Team) -> list:
+        """One Observation per robot of the team: what it senses and hears within its
+        communication range now; None for a robot that does not decide now (it keeps its
+        last command)."""
+        ...
+
+    def command(self, team: Team, commands: list) -> None:
+        """The team's decisions (None where it did not decide): the world keeps them and
+        routes their broadcasts and messages to the robots in range."""
+        ...
+
+    def advance(self) -> Step:
+        """Carry the commands out and advance time (to the next event, or one tick)."""
         ...
 
     def progress(self) -> Progress:

@@ -61,8 +61,8 @@ def physics_build(tmp_path: Path, *extra: str) -> tuple[int, dict]:
 
 
 def after_steps(cls, n: int, action):
-    """cls.step, calling action(world) once after its n-th step."""
-    original = cls.step
+    """cls.advance, calling action(world) once after its n-th step."""
+    original = cls.advance
 
     def step(self):
         result = original(self)
@@ -79,7 +79,7 @@ def test_nan_position_names_the_robot(tmp_path, monkeypatch):
     def poison(world):
         world._movers[1][2].position = np.full(2, np.nan)  # deliverer2
 
-    monkeypatch.setattr(KinematicWorld, "step", after_steps(KinematicWorld, 200, poison))
+    monkeypatch.setattr(KinematicWorld, "advance", after_steps(KinematicWorld, 200, poison))
     code, summary = kinematic_build(tmp_path)
     assert code == 1
     assert "deliverer2's position is not finite" in summary["reason"]
@@ -89,7 +89,7 @@ def test_nan_arm_command_names_the_robot_in_physics(tmp_path, monkeypatch):
     def poison(world):
         world._commands[1][1][2] = np.nan  # assembler1's arm target, 3rd joint
 
-    monkeypatch.setattr(PhysicsWorld, "step", after_steps(PhysicsWorld, 30, poison))
+    monkeypatch.setattr(PhysicsWorld, "advance", after_steps(PhysicsWorld, 30, poison))
     code, summary = physics_build(tmp_path)
     assert code == 1
     assert summary["reason"].startswith("fault: assembler1's ")
@@ -106,6 +106,31 @@ def test_health_reason_names_qpos_owner():
                            np.array([0.0, 1.0, np.inf]))
 
     assert health_reason(Fake()).startswith("fault: part h1's MuJoCo qpos is not finite")
+
+
+# -- the World seam ------------------------------------------------------------------------
+def test_observe_gives_only_what_is_in_range():
+    """Decentralized in fact: a robot hears only the assemblers within its range."""
+    from trussim.envs.kinematic import KinematicConfig
+    from trussim.envs.world import Team
+    from trussim.models.truss import load_structure
+
+    r = 2.0
+    world = KinematicWorld(load_structure("a-bridge"), KinematicConfig(comm_range=r),
+                           np.random.default_rng(0))
+    world.prepare()
+    assert not world.begin().over
+    world._movers[0][0].position = world._movers[0][0].position + [0.0, 3 * r]  # far off
+    a_obs = world.observe(Team.ASSEMBLERS)
+    world.command(Team.ASSEMBLERS, [world.agents(Team.ASSEMBLERS)[i].step(o)
+                                    for i, o in enumerate(a_obs)])
+    d_obs = world.observe(Team.DELIVERERS)
+    positions = {o.id: o.position for o in a_obs}
+    assert len(a_obs[0].heard) == 0 and all(len(o.heard) == 2 for o in a_obs[1:])
+    for obs in a_obs + d_obs:
+        for b in obs.heard:
+            assert np.linalg.norm(positions[b.id] - obs.position) <= r
+        assert all(b.id != obs.id for b in obs.heard) or obs in d_obs
 
 
 # -- livelocks -----------------------------------------------------------------------------
