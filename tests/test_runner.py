@@ -120,7 +120,7 @@ def test_observe_gives_only_what_is_in_range():
                            np.random.default_rng(0))
     world.prepare()
     assert not world.begin().over
-    world._movers[0][0].position = world._movers[0][0].position + [0.0, 3 * r]  # far off
+    world._movers[0][0].position = world._movers[0][0].position + np.array([0.0, 3 * r])
     a_obs = world.observe(Team.ASSEMBLERS)
     world.command(Team.ASSEMBLERS, [world.agents(Team.ASSEMBLERS)[i].step(o)
                                     for i, o in enumerate(a_obs)])
