@@ -188,8 +188,8 @@ INTS = st.sampled_from(["1", "2", "3", "0", "-1", "51", "100000", "x", "1.5", "9
 FLOATS = st.sampled_from(["0.5", "1", "5", "0", "-1", "nan", "inf", "1e300", "fast", "1e-300",
                           "30"])
 # Builds whose assemblers cannot hear each other (--comm-range below ~1 m on the triangle)
-# crash in the run (test_build_with_assemblers_out_of_earshot, a run-time fault for issue 12),
-# so the build fuzzer draws its ranges from those that reach or are refused.
+# end at once, incomplete (test_build_with_assemblers_out_of_earshot); the build fuzzer
+# draws its ranges from those that reach or are refused.
 COMM = st.sampled_from(["10", "2", "1.5", "0", "-1", "nan", "inf", "1e300", "far"])
 FLAGS = {"--assemblers": INTS, "--deliverers": INTS, "--seed": INTS, "--speed": FLOATS,
          "--assembly-time": FLOATS, "--comm-range": COMM, "--max-time": FLOATS,
