@@ -50,7 +50,7 @@ from trussim.envs.summary import BuildFacts, EventLog, shared_summary
 from trussim.envs.trace import algorithm_row, demand_deviation, trace_arrays
 from trussim.envs.welds import WeldPool, grasp_gate, placement_gate
 from trussim.envs.world import GO_ON, Progress, Quantity, Step, Team
-from trussim.errors import ConfigError
+from trussim.errors import ConfigError, InternalError
 from trussim.models.density import target_density
 from trussim.models.parts import Pose, align_x_axis
 from trussim.models.robots import (
@@ -1295,6 +1295,10 @@ class PhysicsWorld:
                     partners.append((self._occupant(hub), self._welded[hub]))
         for k, (other, other_pose) in enumerate(partners):
             rel = designed.relative_to(other_pose)
+            if k > 0 and not spare:
+                raise InternalError(f"no spare weld left to weld {key} to its neighbour "
+                                    f"{k} of {len(partners)} (the scene was built with too "
+                                    "few spare welds)")
             eq = own if k == 0 else spare.pop()
             self.welds.attach_designed(d, other, body, rel.pos, rel.quat, eq_id=eq)
             weld("structure", eq)

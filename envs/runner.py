@@ -9,7 +9,6 @@ robots do; the runner decides whether the run goes on.
 
 from __future__ import annotations
 
-import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -146,8 +145,3 @@ def _guarded(world: World, call: Callable[[], Step]) -> Step:
             found = None
         return Step(True, found or error_reason(exc))
 
-
-def timed_progress(report: Callable[[Progress, float], None]) -> Callable[[Progress], None]:
-    """A progress callback that also passes the wall seconds since the run started."""
-    start = time.perf_counter()
-    return lambda p: report(p, time.perf_counter() - start)

@@ -199,11 +199,29 @@ def test_runtime_error_in_an_agent_is_an_internal_error(tmp_path, monkeypatch):
     assert "test_runner.py" in summary["reason"] and "bug of trussim" in summary["reason"]
 
 
-def test_index_error_while_welding_ends_the_run(tmp_path, monkeypatch):
-    def no_spares(self, part, slot, spare, weld):
+def test_no_spare_weld_is_an_internal_error_with_a_folder(tmp_path, monkeypatch):
+    """(It was an IndexError from spare.pop() escaping as a traceback.)"""
+    import dataclasses
+
+    original = PhysicsWorld.__init__
+
+    def no_spares(self, *a, **kw):
+        original(self, *a, **kw)
+        self.scene = dataclasses.replace(
+            self.scene, welds=dataclasses.replace(self.scene.welds, spares=()))
+
+    monkeypatch.setattr(PhysicsWorld, "__init__", no_spares)
+    code, summary = physics_build(tmp_path)
+    assert code == 1
+    assert summary["reason"].startswith("internal error: InternalError: no spare weld left")
+    assert "envs/physics.py:" in summary["reason"]
+
+
+def test_any_exception_in_a_run_ends_it_with_a_folder(tmp_path, monkeypatch):
+    def broken(self, part, slot, spare, weld):
         [].pop()
 
-    monkeypatch.setattr(PhysicsWorld, "_weld_into_structure", no_spares)
+    monkeypatch.setattr(PhysicsWorld, "_weld_into_structure", broken)
     code, summary = physics_build(tmp_path)
     assert code == 1 and "internal error: IndexError" in summary["reason"]
 
