@@ -301,7 +301,7 @@ def test_second_interrupt_aborts_and_leaves_out_as_it_was(tmp_path):
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr
-    assert "Traceback" not in stderr and "aborted by a second interrupt" in stderr
+    assert "Traceback" not in stderr and "aborted by an interrupt; nothing written" in stderr
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 

@@ -1,6 +1,6 @@
 """The `trussim` command line. Exit codes: 0 completed, 1 ran but did not complete (the
 summary's reason says why), 2 bad input only (one error line naming the item and the valid
-choices, nothing before it, nothing written).
+choices, nothing before it, nothing written), 130 interrupted (Ctrl-C).
 
 Every flag, file and output path is checked before any work starts (see trussim.checks,
 trussim.limits, trussim.paths); limits are raised with --limit KEY=VALUE.
@@ -362,9 +362,10 @@ def main(argv: list[str] | None = None) -> int:
             code = COMMANDS[args.command](args, sys.stdout)
     except KeyboardInterrupt:
         sys.stdout.flush()
-        what = ("by a second interrupt; nothing written, --out left as it was"
-                if args.command == "build" else "by an interrupt")
-        sys.stderr.write(f"trussim {args.command}: aborted {what}\n")
+        # a second SIGINT in a build (the first ends it with a folder), or one before its
+        # run started: either way nothing was written
+        what = "; nothing written, --out left as it was" if args.command == "build" else ""
+        sys.stderr.write(f"trussim {args.command}: aborted by an interrupt{what}\n")
         return EXIT_INTERRUPTED
     except InternalError:
         raise
