@@ -463,11 +463,11 @@ class KinematicWorld:
         a_state: list = [None] * na
         d_sig: list = [None] * nd
         d_state: list = [None] * nd
-        self._observe = {Team.ASSEMBLERS: observe_assemblers,
-                         Team.DELIVERERS: observe_deliverers}
-        self._command = {Team.ASSEMBLERS: command_assemblers,
-                         Team.DELIVERERS: command_deliverers}
-        self._agents = {Team.ASSEMBLERS: assemblers, Team.DELIVERERS: deliverers}
+        # (by team: a tuple indexed by identity checks; an Enum's hash is a Python call,
+        # and the kinematic world asks six times a round)
+        self._observe = (observe_assemblers, observe_deliverers)
+        self._command = (command_assemblers, command_deliverers)
+        self._agents = (assemblers, deliverers)
         self._advance, self._finish = advance, finish
         self._progress, self._health = progress, health
         self._movers = (a_move, d_move)
@@ -478,13 +478,13 @@ class KinematicWorld:
         return GO_ON
 
     def agents(self, team: Team) -> list:
-        return self._agents[team]
+        return self._agents[team is Team.DELIVERERS]
 
     def observe(self, team: Team) -> list:
-        return self._observe[team]()
+        return self._observe[team is Team.DELIVERERS]()
 
     def command(self, team: Team, commands: list) -> None:
-        self._command[team](commands)
+        self._command[team is Team.DELIVERERS](commands)
 
     def advance(self) -> Step:
         return self._advance()

@@ -1121,11 +1121,11 @@ class PhysicsWorld:
             return Progress(self.ledger.placed_count(), self.ledger.total, now(),
                             log.count("pickup"), log.count("return"))
 
-        self._observe = {Team.ASSEMBLERS: observe_assemblers,
-                         Team.DELIVERERS: observe_deliverers}
-        self._command = {Team.ASSEMBLERS: command_assemblers,
-                         Team.DELIVERERS: command_deliverers}
-        self._agents = {Team.ASSEMBLERS: assemblers, Team.DELIVERERS: deliverers}
+        # (by team: a tuple indexed by identity checks; an Enum's hash is a Python call,
+        # and the kinematic world asks six times a round)
+        self._observe = (observe_assemblers, observe_deliverers)
+        self._command = (command_assemblers, command_deliverers)
+        self._agents = (assemblers, deliverers)
         self._advance, self._finish, self._progress = advance, finish, progress
         self._commands = (arm_cmd, arm_goal, a_goal, d_goal, assemblers)
         self._owners = _owners(m, sc, self.slot_keys)
@@ -1134,13 +1134,13 @@ class PhysicsWorld:
         return GO_ON
 
     def agents(self, team: Team) -> list:
-        return self._agents[team]
+        return self._agents[team is Team.DELIVERERS]
 
     def observe(self, team: Team) -> list:
-        return self._observe[team]()
+        return self._observe[team is Team.DELIVERERS]()
 
     def command(self, team: Team, commands: list) -> None:
-        self._command[team](commands)
+        self._command[team is Team.DELIVERERS](commands)
 
     def advance(self) -> Step:
         return self._advance()

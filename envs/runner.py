@@ -9,6 +9,7 @@ robots do; the runner decides whether the run goes on.
 
 from __future__ import annotations
 
+import functools
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -20,6 +21,7 @@ from trussim.envs.world import Progress, Step, Team, World
 from trussim.errors import InternalError, TrussimError
 
 INTERRUPTED = "interrupted"
+TEAMS = tuple(Team)  # (iterating an Enum class costs more than a tuple, every round)
 
 
 class Interrupt:
@@ -99,8 +101,9 @@ def run(world: World, *, interrupt: Interrupt | None = None,
     livelock = _Livelock(world.livelock_time)
     every = max(1, int(world.health_every))
     n = 0
+    one_round = functools.partial(_round, world)
     while not step.over:
-        step = _guarded(world, lambda: _round(world))
+        step = _guarded(world, one_round)
         n += 1
         if step.over:
             if step.reason is not None and step.reason.startswith("fault"):
@@ -125,7 +128,7 @@ def run(world: World, *, interrupt: Interrupt | None = None,
 def _round(world: World) -> Step:
     """Each team observes and decides (assemblers first, so that deliverers hear their new
     broadcasts), then the world acts and advances."""
-    for team in Team:
+    for team in TEAMS:
         agents = world.agents(team)
         observations = world.observe(team)
         world.command(team, [None if obs is None else agents[k].step(obs)
