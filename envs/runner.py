@@ -128,11 +128,11 @@ def run(world: World, *, interrupt: Interrupt | None = None,
 def _round(world: World) -> Step:
     """Each team observes and decides (assemblers first, so that deliverers hear their new
     broadcasts), then the world acts and advances."""
+    observe, command = world.observe, world.command
     for team in TEAMS:
         agents = world.agents(team)
-        observations = world.observe(team)
-        world.command(team, [None if obs is None else agents[k].step(obs)
-                             for k, obs in enumerate(observations)])
+        command(team, [None if obs is None else agents[k].step(obs)
+                       for k, obs in enumerate(observe(team))])
     return world.advance()
 
 
