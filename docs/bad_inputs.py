@@ -11,13 +11,14 @@ and imports; nothing here is asserted (the tests judge the same cases).
 from __future__ import annotations
 
 import os
-import platform
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from bad_input_cases import CASES, MEMORY_CAP_MB, Case, Outcome, run_case, run_subprocess
+
+from trussim.machine import cpu_model
 
 
 def message(case: Case, outcome: Outcome) -> str:
@@ -33,16 +34,6 @@ def message(case: Case, outcome: Outcome) -> str:
     return text.replace("|", "\\|").replace("\n", " ")
 
 
-def cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
-
-
 def main() -> int:
     rows, failed = [], []
     for i, case in enumerate(CASES, 1):
@@ -55,7 +46,7 @@ def main() -> int:
         rows.append(f"| {i} | {case.kind} | {case.what} | {shown.replace('|', '/')} | "
                     f"{outcome.code} | {message(case, outcome)} | {outcome.seconds:.2f} | "
                     f"{outcome.peak_mb:.0f} |")
-    print(f"Measured by `python docs/bad_inputs.py` on a {os.cpu_count()}-core {cpu()} "
+    print(f"Measured by `python docs/bad_inputs.py` on a {os.cpu_count()}-core {cpu_model()} "
           f"({len(rows)} cases, each in its own process under RLIMIT_AS = {MEMORY_CAP_MB} MB; "
           "s and MB: wall time and peak RSS of that process, Python's start and imports "
           "included).\n")
