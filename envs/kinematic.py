@@ -33,7 +33,7 @@ from trussim.envs.ledger import PartLedger
 from trussim.envs.runner import Interrupt
 from trussim.envs.summary import BuildFacts, EventLog, shared_summary
 from trussim.envs.trace import algorithm_row, demand_deviation, trace_arrays
-from trussim.envs.world import GO_ON, Progress, Quantity, Step, Team
+from trussim.envs.world import GO_ON, Progress, Quantity, Step, SteppedByClosures
 from trussim.errors import ConfigError
 from trussim.models.density import Density, target_density
 from trussim.models.truss import Truss
@@ -132,7 +132,7 @@ class KinematicResult:
     density: Density = field(repr=False)
 
 
-class KinematicWorld:
+class KinematicWorld(SteppedByClosures):
     """One build of `truss` by point robots, deterministic given the Generator."""
 
     def __init__(self, truss: Truss, config: KinematicConfig, rng: np.random.Generator,
@@ -476,24 +476,6 @@ class KinematicWorld:
             # slots: no build can follow from that
             return Step(True, coverage.reason)
         return GO_ON
-
-    def agents(self, team: Team) -> list:
-        return self._agents[team is Team.DELIVERERS]
-
-    def observe(self, team: Team) -> list:
-        return self._observe[team is Team.DELIVERERS]()
-
-    def command(self, team: Team, commands: list) -> None:
-        self._command[team is Team.DELIVERERS](commands)
-
-    def advance(self) -> Step:
-        return self._advance()
-
-    def finish(self, reason: str | None) -> KinematicResult:
-        return self._finish(reason)
-
-    def progress(self) -> Progress:
-        return self._progress()
 
     def health(self) -> Iterator[Quantity]:
         return self._health()

@@ -49,7 +49,7 @@ from trussim.envs.states import StateRecorder, Switch
 from trussim.envs.summary import BuildFacts, EventLog, shared_summary
 from trussim.envs.trace import algorithm_row, demand_deviation, trace_arrays
 from trussim.envs.welds import WeldPool, grasp_gate, placement_gate
-from trussim.envs.world import GO_ON, Progress, Quantity, Step, Team
+from trussim.envs.world import GO_ON, Progress, Quantity, Step, SteppedByClosures
 from trussim.errors import ConfigError, InternalError
 from trussim.models.density import target_density
 from trussim.models.parts import Pose, align_x_axis
@@ -213,7 +213,7 @@ class PhysicsResult:
     scene: Scene
 
 
-class PhysicsWorld:
+class PhysicsWorld(SteppedByClosures):
     """One physics build of `truss`, deterministic given the Generator."""
 
     def __init__(self, truss: Truss, config: PhysicsConfig, rng: np.random.Generator,
@@ -1132,24 +1132,6 @@ class PhysicsWorld:
         if coverage.reason is not None and coverage.reason.startswith("not a partition"):
             return Step(True, coverage.reason)
         return GO_ON
-
-    def agents(self, team: Team) -> list:
-        return self._agents[team is Team.DELIVERERS]
-
-    def observe(self, team: Team) -> list:
-        return self._observe[team is Team.DELIVERERS]()
-
-    def command(self, team: Team, commands: list) -> None:
-        self._command[team is Team.DELIVERERS](commands)
-
-    def advance(self) -> Step:
-        return self._advance()
-
-    def finish(self, reason: str | None) -> PhysicsResult:
-        return self._finish(reason)
-
-    def progress(self) -> Progress:
-        return self._progress()
 
     def health(self) -> Iterator[Quantity]:
         d = self.data

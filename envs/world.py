@@ -106,3 +106,31 @@ class World(Protocol):
     def finish(self, reason: str | None):
         """The result (summary, events, trace, ...) of a run that ended with `reason`."""
         ...
+
+
+class SteppedByClosures:
+    """What both worlds share while their step bodies are closures made by `begin()` (the
+    physics skills issue splits them into modules): each World method hands over to the
+    closure `begin()` stored, teams indexed assemblers first."""
+
+    _agents: tuple[list, list]
+    _observe: tuple
+    _command: tuple
+
+    def agents(self, team: Team) -> list:
+        return self._agents[team is Team.DELIVERERS]
+
+    def observe(self, team: Team) -> list:
+        return self._observe[team is Team.DELIVERERS]()
+
+    def command(self, team: Team, commands: list) -> None:
+        self._command[team is Team.DELIVERERS](commands)
+
+    def advance(self) -> Step:
+        return self._advance()
+
+    def finish(self, reason: str | None):
+        return self._finish(reason)
+
+    def progress(self) -> Progress:
+        return self._progress()
