@@ -321,11 +321,6 @@ def _frame_differs(states: RecordedStates, f: int, data: mujoco.MjData) -> str:
     return ""
 
 
-def weld_state(model: mujoco.MjModel, states: RecordedStates):
-    """A WeldState that gives the welds at any recorded frame (for pictures)."""
-    return WeldState(model, states)
-
-
 class WeldState:
     """The weld switches, ends and targets at recorded frame i, from the initial model and
     state and the switch log; mostly asked in order, so the log is applied forward."""

@@ -21,7 +21,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from trussim.envs.states import check_model, weld_state
+from trussim.envs.states import WeldState, check_model
 from trussim.errors import ConfigError
 from trussim.models.density import target_density
 from trussim.render.caption import Captioner
@@ -123,7 +123,7 @@ class PhysicsReplay:
         states = run.states()
         where = run.path / "states.npz"
         check_model(states.recorded, model, where)
-        self.welds = weld_state(model, states.recorded)
+        self.welds = WeldState(model, states.recorded)
         model.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
         self.model, self.states = model, states
         self.data = mujoco.MjData(model)

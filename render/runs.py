@@ -51,15 +51,6 @@ class PhysicsStates:
         return len(self.t)
 
 
-def _times(t: np.ndarray, where: Path) -> np.ndarray:
-    t = np.asarray(t, dtype=float)
-    if t.ndim != 1 or len(t) == 0:
-        raise ConfigError(f"{where}: 't' must be a non-empty 1-D array, got shape {t.shape}")
-    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
-        raise ConfigError(f"{where}: 't' must be finite and non-decreasing")
-    return t
-
-
 def _rows(arrays: dict, key: str, n: int, where: Path, ndim: int) -> np.ndarray | None:
     if key not in arrays:
         return None
@@ -73,7 +64,7 @@ def _rows(arrays: dict, key: str, n: int, where: Path, ndim: int) -> np.ndarray 
 def physics_states(recorded: RecordedStates, trace: dict, where: Path) -> PhysicsStates:
     """Frames of states.npz joined with the rows of trace.npz, their shapes checked."""
     n = len(recorded)
-    t = _times(trace["t"], where / TRACE)
+    t = np.asarray(trace["t"], dtype=float)  # checked by read_trace
     if len(t) != n:
         raise ConfigError(f"{where}: {TRACE} has {len(t)} rows, {STATES} {n} frames")
     part_status = _rows(trace, "part_status", n, where / TRACE, 2)
