@@ -105,6 +105,16 @@ class PartLedger:
             self._move(part, LOST)
         return part
 
+    def carried_part(self, deliverer: int) -> int | None:
+        return self._by_holder[CARRIED].get(deliverer)
+
+    def held_part(self, assembler: int) -> int | None:
+        return self._by_holder[HELD].get(assembler)
+
+    def held_type(self, assembler: int) -> str | None:
+        part = self._by_holder[HELD].get(assembler)
+        return None if part is None else self.types[self.part_type[part]]
+
     def carried_type(self, deliverer: int) -> str | None:
         part = self._by_holder[CARRIED].get(deliverer)
         return None if part is None else self.types[self.part_type[part]]

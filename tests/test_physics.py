@@ -19,7 +19,7 @@ import pytest
 
 from trussim.envs.final_pose import PoseTolerance, compare_final_poses, link_axis
 from trussim.envs.ledger import CARRIED, DEPOT, HELD, PLACED
-from trussim.envs.physics import GRASP_GATE, PLACE_ANGLE_GATE, PLACE_GATE, TOP_PART_SPEED
+from trussim.envs.physics import PhysicsParams, top_part_speed
 from trussim.envs.replay_run import replay_run_folder
 from trussim.envs.states import WeldState, from_planes, read_states, write_states
 from trussim.models.parts import quat_mul
@@ -27,6 +27,13 @@ from trussim.models.robots import BIT_GROUND
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from physics_case import BRIDGE, GOLDEN, STRUCTURE, run_case
+
+PARAMS = PhysicsParams()
+GRASP_GATE = PARAMS.handover.grasp_gate
+PICKUP_GATE = PARAMS.docking.pickup_gate
+PLACE_GATE = PARAMS.placement.gate
+PLACE_ANGLE_GATE = PARAMS.placement.angle_gate_deg
+TOP_PART_SPEED = top_part_speed(PARAMS)
 
 
 @pytest.fixture(scope="module")
@@ -202,13 +209,15 @@ def test_events_respect_the_gates(build):
     kinds = [e["event"] for e in events]
     assert kinds.count("placed") == 29
     for e in events:
-        if e["event"] in ("pickup", "handover"):
+        if e["event"] == "pickup":
+            assert e["gate_mm"] <= 1e3 * PICKUP_GATE, e
+        if e["event"] == "handover":
             assert e["gate_mm"] <= 1e3 * GRASP_GATE, e
         if e["event"] == "placed":
             assert e["position_error_mm"] <= 1e3 * PLACE_GATE, e
             assert e["angle_error_deg"] <= PLACE_ANGLE_GATE, e
         if e["event"] == "return":  # let go at its own dispenser, not wherever it was
-            assert e["offset_mm"] <= 1e3 * GRASP_GATE, e
+            assert e["offset_mm"] <= 1e3 * PICKUP_GATE, e
     assert sorted(e["slot"] for e in events if e["event"] == "placed") == sorted(
         json.loads((out / "final_pose.json").read_text()))
 
@@ -319,7 +328,8 @@ def test_every_a_bridge_3d_build_keeps_its_parts_and_its_shape(bridge_builds):
         assert len(placed) == s["parts_placed"], seed
         assert max(e["position_error_m"] for e in placed) <= 5e-4, seed
         assert sum(e["event"] == "placed" for e in events) == s["parts_placed"], seed
-        assert all(e["offset_mm"] <= 1e3 * GRASP_GATE for e in events if e["event"] == "return")
+        assert all(e["offset_mm"] <= 1e3 * PICKUP_GATE for e in events
+                   if e["event"] == "return")
         if s["completed"]:
             assert s["settle_movement_mm"] is not None and s["settle_movement_mm"] <= 0.1
 

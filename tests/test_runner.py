@@ -18,9 +18,10 @@ import pytest
 
 from trussim.cli import main
 from trussim.controllers import messages
-from trussim.envs import kinematic, physics
+from trussim.envs import kinematic
 from trussim.envs.kinematic import KinematicWorld
 from trussim.envs.physics import PhysicsWorld
+from trussim.envs.physics import world as physics
 from trussim.envs.runner import error_reason, health_reason
 from trussim.errors import SceneError
 
@@ -87,7 +88,7 @@ def test_nan_position_names_the_robot(tmp_path, monkeypatch):
 
 def test_nan_arm_command_names_the_robot_in_physics(tmp_path, monkeypatch):
     def poison(world):
-        world._commands[1][1][2] = np.nan  # assembler1's arm target, 3rd joint
+        world.arms[1].state.goal[2] = np.nan  # assembler1's arm target, 3rd joint
 
     monkeypatch.setattr(PhysicsWorld, "advance", after_steps(PhysicsWorld, 30, poison))
     code, summary = physics_build(tmp_path)
@@ -172,7 +173,9 @@ def test_scene_error_inside_a_run_is_a_fault_not_bad_input(tmp_path, monkeypatch
     def nowhere(self, *a, **kw):
         raise SceneError("no base pose reaches the target")
 
-    monkeypatch.setattr(PhysicsWorld, "_stand_candidates", lambda self, target: [])
+    from trussim.envs.physics.placement import Placing
+
+    monkeypatch.setattr(Placing, "stand_candidates", lambda self, target: [])
     monkeypatch.setattr(ArmIK, "approach_base_pose", nowhere)
     code, summary = physics_build(tmp_path)
     assert code == 1
@@ -214,14 +217,16 @@ def test_no_spare_weld_is_an_internal_error_with_a_folder(tmp_path, monkeypatch)
     code, summary = physics_build(tmp_path)
     assert code == 1
     assert summary["reason"].startswith("internal error: InternalError: no spare weld left")
-    assert "envs/physics.py:" in summary["reason"]
+    assert "envs/physics/structure.py:" in summary["reason"]
 
 
 def test_any_exception_in_a_run_ends_it_with_a_folder(tmp_path, monkeypatch):
-    def broken(self, part, slot, spare, weld):
+    from trussim.envs.physics.structure import Structure
+
+    def broken(self, part, slot, data):
         [].pop()
 
-    monkeypatch.setattr(PhysicsWorld, "_weld_into_structure", broken)
+    monkeypatch.setattr(Structure, "weld_in", broken)
     code, summary = physics_build(tmp_path)
     assert code == 1 and "internal error: IndexError" in summary["reason"]
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -36,7 +37,7 @@ from trussim.models.truss import Truss, check_truss_limits, load_structure
 from trussim.paths import check_output_file
 
 if TYPE_CHECKING:
-    from trussim.envs.physics import PhysicsConfig
+    from trussim.envs.physics import PhysicsConfig, PhysicsParams
 
 WORLDS = ("kinematic", "physics")
 DEFAULT_STRUCTURE = "a-bridge-3d"
@@ -122,7 +123,8 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
                comm_range: float = 10.0, policy: str = "local-max", order: str = "auto",
                dim: int | None = None, seed: int = 0, max_time: float | None = None,
                out: str | os.PathLike | None = None,
-               limits: Limits | Mapping[str, int] | None = None) -> BuildPlan:
+               limits: Limits | Mapping[str, int] | None = None,
+               physics_params: PhysicsParams | None = None) -> BuildPlan:
     """Check every argument of :func:`build` (cheap ones first, the structure, then the
     output folder), so that bad input is refused before any work: nothing is written."""
     limits = make_limits(limits)
@@ -134,6 +136,9 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
                 raise ConfigError(f"{flag} is for the kinematic world only: physics robots move "
                                   "at their actuators' speeds and place parts as fast as their "
                                   f"arms do; leave {flag} out or use --world kinematic")
+    if physics_params is not None and world != "physics":
+        raise ConfigError("physics_params are the physics world's: leave them out or build "
+                          "with world='physics'")
     seed = checks.seed(seed)
     common = {
         "assemblers": _robots("--assemblers", assemblers, limits, world),
@@ -147,9 +152,12 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
         max_time = checks.number("--max-time", max_time, bound)
     out = checks.optional_path("--out", out)
     if world == "physics":
-        from trussim.envs.physics import PhysicsConfig
+        from trussim.envs.physics import PhysicsConfig, PhysicsParams
 
-        config = PhysicsConfig(**common, max_time=3600.0 if max_time is None else max_time)
+        config = PhysicsConfig(**common,
+                               max_time=3600.0 if max_time is None else float(max_time),
+                               params=PhysicsParams() if physics_params is None
+                               else physics_params)
     else:
         config = KinematicConfig(
             **common, max_time=100_000.0 if max_time is None else max_time,
@@ -172,18 +180,21 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
           dim: int | None = None, seed: int = 0, max_time: float | None = None,
           out: str | os.PathLike | None = None,
           progress: Callable[[float], None] | None = None,
-          limits: Limits | Mapping[str, int] | None = None) -> dict:
+          limits: Limits | Mapping[str, int] | None = None,
+          physics_params: PhysicsParams | None = None) -> dict:
     """Build a structure and return its summary; with `out`, also write the run folder.
 
     `max_time` defaults to 100000 s in the kinematic world and 3600 s in the physics world;
     `assembly_time` (5 s), `speed` (1 m/s) and `dim` (2) are the kinematic world's and are
     refused for the physics world. Every argument is checked before any work starts (see
     :func:`plan_build`); `limits` raises the limits of :class:`trussim.limits.Limits`.
+    `physics_params` (physics world only) replaces the physics world's tuning constants
+    (:class:`trussim.envs.physics.PhysicsParams`); the run folder's run.json records them.
     """
     plan = plan_build(structure, world=world, assemblers=assemblers, deliverers=deliverers,
                       assembly_time=assembly_time, speed=speed, comm_range=comm_range,
                       policy=policy, order=order, dim=dim, seed=seed, max_time=max_time,
-                      out=out, limits=limits)
+                      out=out, limits=limits, physics_params=physics_params)
     return run_build(plan, checks.callback("progress", progress))  # type: ignore[arg-type]
 
 
@@ -196,10 +207,7 @@ def run_build(plan: BuildPlan, progress: Callable[[float], None] | None = None, 
     fraction placed now and then, `report` each :class:`Progress` the runner sees."""
     truss, seed, config, out = plan.truss, plan.seed, plan.config, plan.out
     if plan.world == "physics":
-        return _build_physics(truss, assemblers=config.assemblers,
-                              deliverers=config.deliverers, comm_range=config.comm_range,
-                              policy=config.policy, order=config.order, seed=seed,
-                              max_time=config.max_time, out=out, progress=progress,
+        return _build_physics(truss, config, seed=seed, out=out, progress=progress,
                               report=report, interrupt=interrupt)
     result = KinematicWorld(truss, config, np.random.default_rng(seed)).run(
         interrupt=interrupt, progress=report)
@@ -215,7 +223,7 @@ def _write_run(out, truss: Truss, world: str, seed: int, config, summary: dict, 
                extra: dict | None = None, more=None) -> None:
     """The files every run folder holds; `more(folder)` adds a world's own."""
     run_info = {"structure": truss.to_dict(), "structure_name": truss.name, "world": world,
-                "seed": seed, "config": config.__dict__, "versions": versions(),
+                "seed": seed, "config": dataclasses.asdict(config), "versions": versions(),
                 "machine": machine(),
                 **(extra or {})}
 
@@ -231,16 +239,13 @@ def _write_run(out, truss: Truss, world: str, seed: int, config, summary: dict, 
     write_run_folder(out, fill)
 
 
-def _build_physics(truss: Truss, *, assemblers: int, deliverers: int, comm_range: float,
-                   policy: str, order: str, seed: int, max_time: float,
+def _build_physics(truss: Truss, config: PhysicsConfig, *, seed: int,
                    out: str | os.PathLike | None, progress,
                    report: Callable[[Progress], None] | None = None,
                    interrupt: Interrupt | None = None) -> dict:
-    from trussim.envs.physics import CONTROL_DT, PhysicsConfig, PhysicsWorld
+    from trussim.envs.physics import PhysicsWorld
     from trussim.models.robots import TIMESTEP
 
-    config = PhysicsConfig(assemblers=assemblers, deliverers=deliverers, policy=policy,
-                           order=order, comm_range=comm_range, max_time=float(max_time))
     if out is not None:
         check_out_dir(out)
     world = PhysicsWorld(truss, config, np.random.default_rng(seed), progress=progress)
@@ -261,7 +266,8 @@ def _build_physics(truss: Truss, *, assemblers: int, deliverers: int, comm_range
             (folder / "scene.mjb").write_bytes(result.scene_mjb)
 
         _write_run(out, truss, "physics", seed, config, summary, result,
-                   extra={"states_rate_hz": config.record_rate, "control_rate_hz": 1.0 / CONTROL_DT,
+                   extra={"states_rate_hz": config.record_rate,
+                          "control_rate_hz": 1.0 / config.params.control.dt,
                           "physics_dt": TIMESTEP}, more=physics_files)
     if progress is not None:
         progress(1.0)

@@ -1,0 +1,31 @@
+"""The build's collision matrix, set once on the compiled model before the first step.
+
+Arms touch only the ground (the IK plans no path around the structure); a part in the depot
+or in transit touches only the ground and the depot, so a docking fork cannot push its
+neighbours along their rails; a placed part also touches robot chassis
+(:meth:`Structure.solidify`), so bases collide with the structure and with each other.
+"""
+
+from __future__ import annotations
+
+import mujoco
+
+from trussim.models.robots import BIT_GROUND, BIT_PARTS, BIT_ROBOT
+from trussim.models.scene import Scene
+
+
+def filter_contacts(model: mujoco.MjModel, scene: Scene) -> None:
+    part_geoms = {p.geom_id for p in scene.parts.values()}
+    arm_bodies = set()
+    for r in scene.assemblers:
+        for name in r.names.bodies:
+            if not name.endswith("/base"):
+                arm_bodies.add(model.body(name).id)
+    for g in range(model.ngeom):
+        body = int(model.geom_bodyid[g])
+        if body in arm_bodies and model.geom_contype[g]:
+            model.geom_conaffinity[g] = BIT_GROUND
+        elif model.geom_contype[g] & BIT_ROBOT:
+            model.geom_conaffinity[g] &= ~BIT_PARTS
+        if g in part_geoms:
+            model.geom_conaffinity[g] = BIT_GROUND

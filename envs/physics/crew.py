@@ -1,0 +1,99 @@
+"""The skills of every robot, made for one build, and the order they run in within a tick:
+commands to skills, deliverers' procedures, assemblers' procedures, then the bases (progress
+watch, drive) and the arms are actuated."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from trussim.envs.physics.bodies import Goal
+from trussim.envs.physics.docking import DepotVisit, Docking
+from trussim.envs.physics.handover import GiveOver, Grasp, Handover
+from trussim.envs.physics.journal import Journal
+from trussim.envs.physics.navigation import Navigator
+from trussim.envs.physics.orders import Orders
+from trussim.envs.physics.placement import Placement, Placing
+from trussim.envs.physics.structure import Structure
+from trussim.envs.states import StateRecorder
+from trussim.envs.trace import demand_deviation
+
+if TYPE_CHECKING:
+    from trussim.envs.physics.world import PhysicsWorld
+
+
+class Crew:
+    """Made when the build begins: the model and state the first step sees are recorded."""
+
+    def __init__(self, world: PhysicsWorld, rng: np.random.Generator):
+        self.world = world
+        w, params = world, world.params
+        self.data = w.data
+        self.recorder = StateRecorder(w.model, w.data, params.control.substeps)
+        self.journal = Journal(w.data, w.ledger, self.recorder)
+        self.navigator = Navigator(params, w.obstacles, w.work_band, w.senses, rng)
+        self.structure = Structure(w.scene, w.rules, w.ledger, w.parts, w.welds, self.journal,
+                                   params.placement)
+        self.docking = Docking(w.depot, self.navigator, w.parts, w.ledger, w.welds,
+                               self.journal, w.data, params.docking)
+        self.handover = Handover(params, w.senses, w.obstacles, w.outward, w.parts, w.ledger,
+                                 w.welds, self.journal, w.data)
+        self.placing = Placing(params, self.navigator, self.structure, w.footprint, w.parts,
+                               w.ledger, w.welds, self.journal, w.data, w.outside,
+                               w.outward_yaw)
+        self.orders = Orders(params, w.a_bodies, w.d_bodies, w.arms, self.navigator,
+                             self.placing, self.docking, self.handover, w.depot, w.ledger,
+                             w.types, w.lane, w.outside)
+        self.last_good = (w.data.qpos.copy(), float(w.data.time))
+
+    def act(self, a_cmds: list, d_cmds: list) -> None:
+        """Commands to skills, then one tick of every procedure in progress."""
+        w = self.world
+        for body, c in zip(w.a_bodies, a_cmds, strict=True):
+            self.orders.assembler(body, c)
+        for body, c in zip(w.d_bodies, d_cmds, strict=True):
+            self.orders.deliverer(body, c, a_cmds)
+        for body in w.d_bodies:
+            p = body.procedure
+            if isinstance(p, DepotVisit):
+                self.docking.step(body, p)
+            elif isinstance(p, GiveOver):
+                self.handover.given(body, w.a_bodies[p.assembler])
+        for body, arm in zip(w.a_bodies, w.arms, strict=True):
+            p = body.procedure
+            if isinstance(p, Grasp):
+                if self.handover.step(body, p, arm, w.d_bodies[p.deliverer]):
+                    w.deviations.append(demand_deviation(w.assembler_agents))
+            elif isinstance(p, Placement):
+                fault = self.placing.step(body, p, arm,
+                                          lambda skip, b=body, s=p.slot: self.orders.stand(
+                                              b, s, skip))
+                w.fault = w.fault or fault
+
+    def actuate(self) -> None:
+        """Bases (unstuck, then driven) and arms (a bounded step to their goals): controls."""
+        w = self.world
+        na = len(w.a_bodies)
+        for body in w.bodies:
+            assembler = body.k < na
+            restanding = assembler and w.restanding(body)
+            n = body.nav
+            holding = assembler and (n.key is None or n.goal is Goal.HOLD
+                                     or (body.procedure is not None and not restanding))
+            skippable = assembler and (restanding or n.goal is Goal.SLOT)
+            if self.navigator.watch(body, holding, skippable):
+                self.placing.blocked(body)
+        ctrl = self.data.ctrl
+        for body in w.bodies:
+            assembler = body.k < na
+            working = assembler and body.procedure is not None and not w.restanding(body)
+            v = self.navigator.drive(body, working, body.face if assembler else None)
+            for a_id, val in zip(body.robot.actuator_ids[:3], v, strict=True):
+                ctrl[a_id] = val
+        t = float(self.data.time)
+        for arm in w.arms:
+            for a_id, val in zip(arm.robot.actuator_ids[3:9], arm.step(t), strict=True):
+                ctrl[a_id] = val
+        self.recorder.control(ctrl)
+

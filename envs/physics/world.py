@@ -1,0 +1,320 @@
+"""The physics world: mobile manipulators build the structure in MuJoCo.
+
+The same assembler and deliverer agents as the kinematic world decide, from the same
+Observations, every `decide_every` control ticks. This module owns the model, the data and
+the clock: it senses (each robot's pose, what it hears in range), hands each Command to the
+skills (:mod:`.orders`), runs the skills' procedures, actuates, and steps the physics. Parts
+move only through physics: they rest in the depot, ride a weld to a cradle or a hand, or are
+welded into the structure. See docs/physics-world.md for the map of the package.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator
+
+import mujoco
+import numpy as np
+
+from trussim.controllers.assembler import AssemblerAgent
+from trussim.controllers.construction import BuildRules
+from trussim.controllers.coverage import CoverageParams, EqualMassCoverage, cost
+from trussim.controllers.deliverer import DelivererAgent
+from trussim.controllers.ik import Footprint
+from trussim.controllers.messages import AssemblerObservation, Command, DelivererObservation
+from trussim.controllers.navigation import Box
+from trussim.envs import runner
+from trussim.envs.coverage_run import initial_deployment, run_coverage
+from trussim.envs.ledger import PartLedger
+from trussim.envs.physics.arm import Arm
+from trussim.envs.physics.bodies import AssemblerBody, DelivererBody, Goal, Stuck
+from trussim.envs.physics.config import PhysicsConfig
+from trussim.envs.physics.contacts import filter_contacts
+from trussim.envs.physics.crew import Crew
+from trussim.envs.physics.depot import Depot
+from trussim.envs.physics.handover import Grasp
+from trussim.envs.physics.parts import PartBodies
+from trussim.envs.physics.placement import Placement, PlaceStage
+from trussim.envs.physics.result import BuildEnd, PhysicsResult, owners
+from trussim.envs.physics.senses import Senses
+from trussim.envs.runner import Interrupt
+from trussim.envs.trace import demand_deviation
+from trussim.envs.welds import WeldPool
+from trussim.envs.world import GO_ON, Progress, Quantity, Step, Team
+from trussim.errors import ConfigError
+from trussim.models.density import target_density
+from trussim.models.robots import BASE_RADIUS
+from trussim.models.scene import build_scene
+from trussim.models.truss import Truss
+
+
+class PhysicsWorld:
+    """One physics build of `truss`, deterministic given the Generator."""
+
+    #: the world's name in its summary
+    name = "physics"
+    #: control ticks between the runner's health checks (1 s: a whole MuJoCo state is
+    #: checked; MuJoCo flags a bad position or acceleration itself at every step)
+    health_every = 50
+    #: simulated seconds without a placement, while robots work, that are a livelock (a
+    #: placement that needs many reaches and several places to stand takes minutes)
+    livelock_time = 900.0
+
+    def __init__(self, truss: Truss, config: PhysicsConfig, rng: np.random.Generator,
+                 progress=None):
+        self.truss = truss
+        self.config = config
+        self.params = config.params
+        self.rng = rng
+        self.on_progress = progress  # fraction placed, 0..1, now and then
+        self.density = target_density(truss, 2)
+        self.coverage = EqualMassCoverage(self.density, config.assemblers, CoverageParams())
+        self.rules = BuildRules(truss, "connected")
+        self.types = truss.part_types
+        self.scene = build_scene(truss, config.assemblers, config.deliverers)
+        self.model = self.scene.model
+        filter_contacts(self.model, self.scene)
+        self.data = self.scene.make_data()
+        self.welds = WeldPool(self.model, self.scene.welds.all)
+        self.ledger = PartLedger(truss, self.types)
+        self.parts = PartBodies(self.scene, self.data)
+        self.depot = Depot(self.scene.depot, self.ledger, self.parts.slot_keys,
+                           self.params.docking)
+        lo = truss.nodes[:, :2].min(axis=0)
+        hi = truss.nodes[:, :2].max(axis=0)
+        self.footprint = Footprint(float(lo[0]) - 0.05, float(hi[0]) + 0.05,
+                                   float(lo[1]) - 0.05, float(hi[1]) + 0.05)
+        fp = Box(self.footprint.xmin, self.footprint.xmax, self.footprint.ymin,
+                 self.footprint.ymax)
+        nav = self.params.navigation
+        # approach poses sit on the margin
+        self.obstacles = [fp.inflated(BASE_RADIUS + nav.structure_clearance - 0.02),
+                          *self.depot.walls]
+        #: where assemblers stand to work: no robot is pushed aside by others in here
+        self.work_band = self.obstacles[0].inflated(0.1)
+        #: deliverers wait for their targets on the edge of this box, outside the
+        #: assemblers' working band around the structure
+        self.lane = fp.inflated(nav.deliverer_lane)
+        self.tick = 0
+
+    # -- the build -------------------------------------------------------------------------
+    def run(self, *, interrupt: Interrupt | None = None,
+            progress: Callable[[Progress], None] | None = None) -> PhysicsResult:
+        """The whole build, driven by the runner."""
+        if progress is None and self.on_progress is not None:
+            fraction = self.on_progress
+
+            def progress(p: Progress) -> None:
+                fraction(p.placed / p.required)
+        return runner.run(self, interrupt=interrupt, progress=progress)
+
+    def begin(self) -> Step:
+        """Coverage, agents and bodies at rest; then the control ticks are `advance`'s."""
+        self.wall0 = time.perf_counter()
+        cfg = self.config
+        na, nd = cfg.assemblers, cfg.deliverers
+        start = initial_deployment(self.density.site, np.array([self.depot.point[0],
+                                   self.density.site.lower[1]]), na, self.rng)
+        self.coverage_run = run_coverage(self.coverage, start, comm_range=cfg.comm_range,
+                                         max_steps=cfg.coverage_steps)
+        self.centres = self.coverage_run.final_positions.copy()
+        seeds = self.rng.spawn(nd)
+        self.assembler_agents = [AssemblerAgent(i, self.truss, self.rules, self.coverage,
+                                                self.centres[i]) for i in range(na)]
+        self.deliverer_agents = [DelivererAgent(j, self.density, self.types, self.depot.point,
+                                                cfg.policy, seeds[j], cfg.max_retries)
+                                 for j in range(nd)]
+        sc = self.scene
+        self.a_bodies = [AssemblerBody(r, i, self._base(r), Stuck(0.0, self._base(r)[:2]),
+                                       weld=r.weld_id) for i, r in enumerate(sc.assemblers)]
+        self.d_bodies = [DelivererBody(r, na + j, self._base(r), Stuck(0.0, self._base(r)[:2]),
+                                       weld=r.weld_id) for j, r in enumerate(sc.deliverers)]
+        self.bodies = [*self.a_bodies, *self.d_bodies]
+        self.arms = [Arm(r, self.data, self.params) for r in sc.assemblers]
+        for body, arm in zip(self.a_bodies, self.arms, strict=True):
+            body.arm = arm.state
+        self.broadcasts = {i: a.broadcast(self._base(sc.assemblers[i])[:2])
+                           for i, a in enumerate(self.assembler_agents)}
+        self.senses = Senses(na, nd, self.params.sensing.radius)
+        self.crew = Crew(self, self.rng.spawn(1)[0])
+        self.a_cmds: list[Command] = []
+        self.d_cmds: list[Command] = []
+        self.a_cmds_last: list[Command] = []
+        self.d_cmds_last: list[Command] = []
+        self.deviations: list[float] = []
+        self.initial_deviation: float | None = None
+        self.H = cost(self.coverage_run.final_masses)
+        self.travel = np.zeros(nd)  # metres driven by each deliverer
+        self.last_xy = np.array([self._base(r)[:2] for r in sc.deliverers])
+        self.base_adr = np.array([r.base_qpos_adr[:3] for r in sc.robot_indices])
+        self.fault: str | None = None
+        self.end = BuildEnd(self)
+        self._owners = owners(self.model, sc, self.parts.slot_keys)
+        reason = self.coverage_run.reason
+        if reason is not None and reason.startswith("not a partition"):
+            return Step(True, reason)
+        return GO_ON
+
+    def _base(self, robot) -> np.ndarray:
+        a = robot.base_qpos_adr
+        return np.array([self.data.qpos[a[0]], self.data.qpos[a[1]], self.data.qpos[a[2]]])
+
+    # -- the runner's side ------------------------------------------------------------------
+    def agents(self, team: Team) -> list:
+        return self.deliverer_agents if team is Team.DELIVERERS else self.assembler_agents
+
+    def observe(self, team: Team) -> list:
+        if team is Team.DELIVERERS:
+            return self._observe_deliverers()
+        return self._observe_assemblers()
+
+    def command(self, team: Team, commands: list) -> None:
+        if team is Team.DELIVERERS:
+            self._command_deliverers(commands)
+        else:
+            self._command_assemblers(commands)
+
+    def _sense(self) -> None:
+        """The tick's sensing: every base pose; on a decision tick, where each robot says it
+        is (its parking pose once it has arrived there, so that a robot waiting in place is
+        not a moving target) and who hears whom."""
+        d = self.data
+        base_array = d.qpos[self.base_adr]
+        self.senses.update(float(d.time), base_array)
+        na = self.config.assemblers
+        d_now = base_array[na:, :2]
+        self.travel += np.linalg.norm(d_now - self.last_xy, axis=1)
+        self.last_xy = d_now
+        self.decide = self.tick % self.params.control.decide_every == 0
+        if not self.decide:
+            return
+        bases = self.senses.bases
+        parked = self.params.navigation.parked
+        said = [b.nav.pose[:2].copy() if b.nav.pose is not None
+                and np.linalg.norm(b.nav.pose[:2] - bases[b.k][:2]) < parked
+                else bases[b.k][:2].copy() for b in self.bodies]
+        self.a_xy = np.array(said[:na])
+        self.d_xy = np.array(said[na:])
+        r = self.config.comm_range
+        self.hears_a = np.linalg.norm(self.a_xy[:, None] - self.a_xy[None], axis=2) <= r
+        self.hears_d = np.linalg.norm(self.d_xy[:, None] - self.a_xy[None], axis=2) <= r
+
+    def _observe_assemblers(self) -> list[AssemblerObservation | None]:
+        self._sense()
+        if not self.decide:
+            return [None] * self.config.assemblers
+        out: list[AssemblerObservation | None] = []
+        t = self.senses.t
+        for i, body in enumerate(self.a_bodies):
+            near = [self.broadcasts[j] for j in np.flatnonzero(self.hears_a[i]) if j != i]
+            # arrived at the place to stand for this very goal: until the world has pointed
+            # the base there (not while a grasp still retracts), the pose it holds is an
+            # older one (a part was once placed from the waiting pose, facing away). No
+            # navigation at all (its place was blocked) lets the placement find one.
+            nav = body.nav
+            serving = nav.key is None or nav.key[:2] == (Goal.SLOT, body.goal_slot)
+            arrived = body.goal is None or (serving and nav.done(self.senses.bases[i])
+                                            and body.procedure is None)
+            out.append(AssemblerObservation(
+                id=i, time=t, position=self.a_xy[i].copy(), goal=body.goal, arrived=arrived,
+                held=self.ledger.held_type(i), received_from=body.received_from,
+                placed_slot=body.placed_slot, inbox=tuple(body.inbox), heard=tuple(near)))
+            body.inbox, body.received_from, body.placed_slot = [], None, None
+        return out
+
+    def _command_assemblers(self, cmds: list[Command | None]) -> None:
+        self.a_cmds = self.a_cmds_last if not self.decide else list(cmds)
+        for i, c in enumerate(self.a_cmds):
+            self.broadcasts[i] = c.broadcast
+        if self.initial_deviation is None:
+            self.initial_deviation = demand_deviation(self.assembler_agents)
+
+    def _observe_deliverers(self) -> list[DelivererObservation | None]:
+        if not self.decide:
+            return [None] * self.config.deliverers
+        out: list[DelivererObservation | None] = []
+        t = self.senses.t
+        for j, body in enumerate(self.d_bodies):
+            near = [self.broadcasts[i] for i in np.flatnonzero(self.hears_d[j])]
+            at_depot = self.depot.near(self.d_xy[j])
+            nav = body.nav
+            arrived = body.goal is None or (body.procedure is None and (
+                nav.done(self.senses.bases[body.k]) or (nav.key == (Goal.DEPOT,) and at_depot)))
+            out.append(DelivererObservation(
+                id=j, time=t, position=self.d_xy[j].copy(), goal=body.goal, arrived=arrived,
+                carrying=self.ledger.carried_type(j), at_depot=at_depot,
+                depot_stock=self.depot.stock() if at_depot else None, heard=tuple(near)))
+        return out
+
+    def _command_deliverers(self, cmds: list[Command | None]) -> None:
+        self.d_cmds = self.d_cmds_last if not self.decide else list(cmds)
+        if self.decide:
+            for c in self.d_cmds:
+                for to, msg in c.messages:
+                    self.a_bodies[to].inbox.append(msg)
+        self.a_cmds_last, self.d_cmds_last = self.a_cmds, self.d_cmds
+
+    def advance(self) -> Step:
+        """Commands to skills, the skills' procedures, actuation, the physics steps, then
+        the faults and the end that the world itself sees."""
+        self.crew.journal.tick = self.tick
+        self.crew.act(self.a_cmds, self.d_cmds)
+        self.crew.actuate()
+        self.end.record(self.tick)
+        self.crew.last_good = (self.data.qpos.copy(), float(self.data.time))
+        mujoco.mj_step(self.model, self.data, nstep=self.params.control.substeps)
+        self.tick += 1
+        return self.end.check(self.tick)
+
+    def restanding(self, body) -> bool:
+        p = body.procedure
+        return isinstance(p, Placement) and p.stage is PlaceStage.RESTAND
+
+    def grasping(self, body) -> bool:
+        return isinstance(body.procedure, Grasp)
+
+    def progress(self) -> Progress:
+        log = self.crew.journal.log
+        return Progress(self.ledger.placed_count(), self.ledger.total, float(self.data.time),
+                        log.count("pickup"), log.count("return"))
+
+    def health(self) -> Iterator[Quantity]:
+        d = self.data
+        qpos_owner, dof_owner, act_owner = self._owners
+        yield Quantity("MuJoCo qpos", qpos_owner, d.qpos)
+        yield Quantity("MuJoCo qvel", dof_owner, d.qvel)
+        yield Quantity("MuJoCo control", act_owner, d.ctrl)
+        names = tuple(b.name for b in self.a_bodies)
+        yield Quantity("arm command", names, np.array([a.state.command for a in self.arms]))
+        yield Quantity("arm target", names, np.array([a.state.goal for a in self.arms]))
+        yield Quantity("mass", names, np.array([a.mass for a in self.assembler_agents]))
+        for body in self.bodies:
+            if body.goal is not None:
+                yield Quantity("goal", (body.name,), np.asarray(body.goal, dtype=float))
+
+    def fail_robot(self, robot: str) -> None:
+        raise ConfigError(f"cannot fail {robot}: robot failures are not simulated yet")
+
+    def finish(self, reason: str | None) -> PhysicsResult:
+        return self.end.result(reason, self.tick)
+
+    # -- geometry the skills share ------------------------------------------------------------
+    def outward(self, xy: np.ndarray) -> np.ndarray | None:
+        """Unit vector from the structure's footprint out through xy (None inside it)."""
+        fp = self.footprint
+        out = np.asarray(xy, dtype=float) - np.clip(xy, [fp.xmin, fp.ymin], [fp.xmax, fp.ymax])
+        norm = np.linalg.norm(out)
+        return out / norm if norm > 1e-6 else None
+
+    def outward_yaw(self, xy: np.ndarray) -> float:
+        """The heading from the structure's footprint out through xy."""
+        out = self.outward(xy)
+        return 0.0 if out is None else math.atan2(out[1], out[0])
+
+    def outside(self, p: np.ndarray) -> np.ndarray:
+        """The nearest point outside every keep-out box."""
+        q = np.asarray(p, dtype=float)[:2]
+        for box in self.obstacles:
+            q = box.push_out(q)
+        return q
