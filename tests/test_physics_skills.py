@@ -270,7 +270,7 @@ def test_an_assembler_takes_a_part_from_a_deliverer_beside_it():
            deliverer.weld)
     world.ledger.dispense_part(part, 0)
     handover, nav = world.crew.handover, world.crew.navigator
-    meet = handover.meet_pose(deliverer, 0, taken=[])
+    meet = handover.meet_pose(world.senses.bases[0][:2], taken=[])
     offset = np.linalg.norm(meet[:2] - world.senses.bases[0][:2])
     assert offset == pytest.approx(world.params.handover.offset)
     nav.go(deliverer, (Goal.MEET, 0), meet)
@@ -295,12 +295,12 @@ def test_an_assembler_takes_a_part_from_a_deliverer_beside_it():
 
 def test_meeting_places_keep_clear_of_what_is_taken():
     world = make_world()
-    handover, deliverer = world.crew.handover, world.d_bodies[0]
-    first = handover.meet_pose(deliverer, 0, taken=[])
-    second = handover.meet_pose(deliverer, 0, taken=[first[:2]])
+    handover = world.crew.handover
+    a = world.senses.bases[0][:2]
+    first = handover.meet_pose(a, taken=[])
+    second = handover.meet_pose(a, taken=[first[:2]])
     clearance = world.params.navigation.robot_clearance
     assert np.linalg.norm(second[:2] - first[:2]) > clearance
-    a = world.senses.bases[0][:2]
     assert np.linalg.norm(second[:2] - a) == pytest.approx(world.params.handover.offset)
 
 
@@ -354,3 +354,35 @@ def test_a_place_to_stand_keeps_clear_of_what_is_taken():
         heading = math.atan2(target[1] - pose[1], target[0] - pose[0])
         assert abs(math.remainder(pose[2] - heading, 2 * math.pi)) < 1e-9
 
+
+
+# -- decentralized in fact -----------------------------------------------------------------
+def move_base(world: PhysicsWorld, k: int, xy) -> None:
+    adr = world.bodies[k].robot.base_qpos_adr
+    world.data.qpos[adr[0]], world.data.qpos[adr[1]] = xy
+    mujoco.mj_forward(world.model, world.data)
+    world._sense()
+
+
+def test_a_place_to_stand_depends_only_on_what_the_robot_senses_and_hears():
+    """Another assembler standing on the best place is avoided when sensed; beyond the
+    sensing radius and out of earshot it is not known; its private goal never is."""
+    world = make_world(assemblers=2, deliverers=1)
+    orders, body = world.crew.orders, world.a_bodies[0]
+    other = world.a_bodies[1]
+    slot = world.truss.slot_index("node:1")
+    here = world.senses.bases[0][:2].copy()
+    far = here + np.array([0.0, -30.0])
+    move_base(world, 1, far)
+    free = orders.stand(body, slot, 0)  # with no one about
+    move_base(world, 1, free[:2])  # stands on it, near: sensed
+    assert np.linalg.norm(free[:2] - here) < world.params.sensing.radius
+    assert not np.allclose(orders.stand(body, slot, 0), free)
+    move_base(world, 1, far)  # far away, and going to that place
+    orders.nav.go(other, (Goal.SLOT, slot, 0), free)
+    orders.comm_range = 5.0  # out of earshot: its announced place is not heard ...
+    assert np.allclose(orders.stand(body, slot, 0), free)
+    orders.comm_range = 40.0  # ... in earshot, it is
+    assert not np.allclose(orders.stand(body, slot, 0), free)
+    other.nav = type(other.nav)()  # a robot that announces nothing takes nothing
+    assert np.allclose(orders.stand(body, slot, 0), free)

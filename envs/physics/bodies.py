@@ -84,6 +84,13 @@ class Body:
         return self.robot.index
 
     @property
+    def claim(self) -> np.ndarray | None:
+        """The place it announces it is going to, or stands on (its navigation pose): what
+        robots in earshot hear of where it will be. Its reasons (slot, procedure) stay its
+        own."""
+        return None if self.nav.pose is None else self.nav.pose[:2]
+
+    @property
     def name(self) -> str:
         return f"{self.robot.kind}{self.robot.index}"
 

@@ -44,7 +44,7 @@ class Crew:
                                w.outward_yaw)
         self.orders = Orders(params, w.a_bodies, w.d_bodies, w.arms, self.navigator,
                              self.placing, self.docking, self.handover, w.depot, w.ledger,
-                             w.types, w.lane, w.outside)
+                             w.types, w.lane, w.outside, w.config.comm_range)
         self.last_good = (w.data.qpos.copy(), float(w.data.time))
 
     def act(self, a_cmds: list, d_cmds: list) -> None:

@@ -75,15 +75,12 @@ class Handover:
 
     def close(self, k: int, i: int) -> bool:
         """Robot k's base is within hand-over reach of assembler i's."""
-        b = self.senses.bases
-        return bool(np.linalg.norm(b[k][:2] - b[i][:2]) < self.params.reach)
+        return bool(self.senses.distance[k, i] < self.params.reach)
 
-    def meet_pose(self, deliverer: DelivererBody, i: int, taken: list[np.ndarray]
-                  ) -> np.ndarray:
-        """Where a deliverer waits for assembler i: the first place of the fan (at arm's
-        reach, then rings farther out) that is clear of `taken`, the places other robots
-        stand on or are heading for."""
-        a = self.senses.bases[i][:2]
+    def meet_pose(self, a: np.ndarray, taken: list[np.ndarray]) -> np.ndarray:
+        """Where a deliverer waits for the assembler standing at `a`: the first place of the
+        fan (at arm's reach, then rings farther out) that is clear of `taken`, the places
+        other robots stand on or are heading for."""
         out = self.outward(a)
         out = np.array([0, -1.0]) if out is None else out
         for ring in range(self.params.meet_rings):

@@ -7,7 +7,9 @@ the hand-over, `approach` sends it beside the assembler, and a goal point sends 
 depot or to the edge of its lane nearest a sampled target.
 
 Where a robot goes to stand, meet or wait is chosen clear of the places other robots take:
-those it senses (their bodies, within its sensing radius).
+those it senses (their bodies, within its sensing radius) and those it hears announced (the
+place a robot in earshot says it is going to, :attr:`Body.claim`). Nothing else of another
+robot: not the slot it works for, not what it is doing.
 """
 
 from __future__ import annotations
@@ -33,7 +35,8 @@ class Orders:
     def __init__(self, params: PhysicsParams, assemblers: list[AssemblerBody],
                  deliverers: list[DelivererBody], arms: list[Arm], navigator: Navigator,
                  placing: Placing, docking: Docking, handover: Handover, depot: Depot,
-                 ledger: PartLedger, types: tuple[str, ...], lane: Box, outside):
+                 ledger: PartLedger, types: tuple[str, ...], lane: Box, outside,
+                 comm_range: float):
         self.params = params
         self.assemblers = assemblers
         self.deliverers = deliverers
@@ -49,32 +52,36 @@ class Orders:
         self.lane = lane
         self.outside = outside
         self.clearance = params.navigation.robot_clearance
+        self.comm_range = comm_range
 
     # -- where others are ----------------------------------------------------------------
-    def taken(self, k: int, also_goals_of: range, exclude: tuple[int, ...] = ()
+    def taken(self, k: int, claims_of: list, exclude: tuple[int, ...] = ()
               ) -> list[np.ndarray]:
-        """Places robot k keeps clear of: where the other robots stand, and where those in
-        `also_goals_of` are heading."""
-        bases = self.nav.senses.bases
-        out = [bases[o][:2] for o in range(len(self.bodies)) if o != k and o not in exclude]
-        goals = [self.bodies[o].nav.pose[:2] for o in also_goals_of
-                 if o != k and self.bodies[o].nav.pose is not None]
-        return out, goals
+        """Places robot k keeps clear of: where the robots it senses stand, and the places
+        that robots in earshot (among `claims_of`) announce they are going to."""
+        senses = self.nav.senses
+        bases = senses.bases
+        sensed = [bases[o][:2] for o in senses.near(k) if o not in exclude]
+        heard = [b.claim for b in claims_of if b.k != k and b.k not in exclude
+                 and b.claim is not None and self.in_earshot(k, b.k)]
+        return heard + sensed
+
+    def in_earshot(self, k: int, o: int) -> bool:
+        return bool(self.nav.senses.distance[k, o] <= self.comm_range)
 
     def stand(self, body: AssemblerBody, slot: int, skip: int) -> np.ndarray:
-        bases, goals = self.taken(body.k, range(len(self.assemblers)))
-        return self.placing.stand_pose(self.arms[body.index], slot, skip, bases + goals)
+        return self.placing.stand_pose(self.arms[body.index], slot, skip,
+                                       self.taken(body.k, self.assemblers))
 
-    def meet(self, body: DelivererBody, i: int) -> np.ndarray:
-        na = len(self.assemblers)
-        bases, goals = self.taken(body.k, range(na, len(self.bodies)), exclude=(i,))
-        return self.handover.meet_pose(body, i, goals + bases)
+    def meet(self, body: DelivererBody, i: int, where: np.ndarray) -> np.ndarray:
+        """Beside assembler i, which stands at `where` (sensed, or as heard)."""
+        return self.handover.meet_pose(where, self.taken(body.k, self.deliverers,
+                                                         exclude=(i,)))
 
     def clear_spot(self, k: int, p: np.ndarray) -> np.ndarray:
         """p, or the nearest place around it (rings of 0.8 m) that no other robot takes, and
         that is outside the keep-out boxes."""
-        bases, goals = self.taken(k, range(len(self.bodies)))
-        taken = goals + bases
+        taken = self.taken(k, self.bodies)
         for radius in (0.0, 0.8, 1.6, 2.4):
             for angle in (np.arange(8) * math.pi / 4 if radius else (0.0,)):
                 q = p + radius * np.array([math.cos(angle), math.sin(angle)])
@@ -123,13 +130,16 @@ class Orders:
             # the assembler first)
             i = int(c.target)
             bases = self.nav.senses.bases
+            # where the assembler is: sensed if near, else where it says it is
+            sensed = i in self.nav.senses.near(k)
+            where = bases[i][:2] if sensed else np.asarray(c.goal, dtype=float)[:2]
             # a deliverer queued beyond arm's reach looks again for a free place near the
             # assembler every few seconds
             far = not self.handover.close(k, i)
             again = (int(t // self.params.handover.requeue_every)
                      if far and body.nav.done(bases[k]) else 0)
-            self.nav.go(body, (Goal.MEET, i, tuple(np.round(bases[i][:2], 3)), again),
-                        lambda: self.meet(body, i))
+            self.nav.go(body, (Goal.MEET, i, tuple(np.round(where, 3)), again),
+                        lambda: self.meet(body, i, where))
         elif c.goal is not None:
             g = np.asarray(c.goal, dtype=float)
             if self.depot.is_point(g):

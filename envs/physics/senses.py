@@ -23,19 +23,19 @@ class Senses:
     def update(self, t: float, bases: np.ndarray) -> None:
         self.t = t
         self.bases = list(bases)
+        xy = bases[:, :2]
+        # every pair once a tick (skills ask many times; a norm per pair per ask cost a sixth
+        # of a build's time); a robot never senses itself
+        self.distance = np.linalg.norm(xy[:, None] - xy[None], axis=2)
+        np.fill_diagonal(self.distance, np.inf)
+        self._sensed = [np.flatnonzero(row <= self.radius).tolist() for row in self.distance]
 
     def near(self, k: int, radius: float | None = None, *, assemblers_only: bool = False,
              strict: bool = False) -> list[int]:
         """The robots other than k whose bases are within `radius` (default: the sensing
         radius, never more) of robot k's, in robot order."""
+        if radius is None and not assemblers_only and not strict:
+            return self._sensed[k]
         r = self.radius if radius is None else min(radius, self.radius)
-        here = self.bases[k][:2]
-        last = self.assemblers if assemblers_only else self.count
-        out = []
-        for o in range(last):
-            if o == k:
-                continue
-            dist = np.linalg.norm(self.bases[o][:2] - here)
-            if dist < r if strict else dist <= r:
-                out.append(o)
-        return out
+        row = self.distance[k, :self.assemblers] if assemblers_only else self.distance[k]
+        return (np.flatnonzero(row < r) if strict else np.flatnonzero(row <= r)).tolist()
