@@ -156,6 +156,8 @@ def local_step_limit(masses: np.ndarray, slopes: np.ndarray) -> float:
     for _ in range(60):
         terms = [gk / (mk + s * gk) for mk, gk in zip(m, g, strict=True)]
         f = sum(terms)
+        if abs(f) < 1e-14:  # s is the root: judged before it is replaced by the next step
+            break
         if f > 0.0:
             lo = s
         else:
@@ -163,13 +165,7 @@ def local_step_limit(masses: np.ndarray, slopes: np.ndarray) -> float:
         df = -sum(t * t for t in terms)
         nxt = s - f / df if df < 0.0 else 0.5 * (lo + hi)
         s = nxt if lo < nxt < hi else 0.5 * (lo + hi)
-        # known bug, kept on purpose for now: |f| is that of the step before the update, so
-        # at the root this returns the next step, which may have fallen back to bisection
-        # (half the root in 27 % of interior cases: results move with the last bits of the
-        # input). Judging |f| first is the fix, but with it the a-bridge-3d physics build of
-        # seed 0 deadlocks (all four deliverers hold parts no assembler can place yet, as
-        # seed 3 does anyway); see the xfail tests in test_coverage.py and test_bad_input.py.
-        if hi - lo < 1e-12 * (hi + lo) or abs(f) < 1e-14:
+        if hi - lo < 1e-12 * (hi + lo):
             break
     return s
 

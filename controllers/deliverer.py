@@ -11,6 +11,14 @@ virtual centre is nearest t) for its own and its Voronoi neighbours' demand:
 It promises the part to the chosen robot, goes to it, and hands the part over only if that
 robot can place it now; otherwise it offers it to the next candidate by demand. With no
 taker it samples a new target, and after `max_retries` it takes the part back to the depot.
+
+A deliverer does not wait for one robot forever: if the robot it promised its part to is
+heard in the same state for `patience` seconds while the part is still on the deliverer
+(stuck in an assembly it never finishes, or waiting for a hand-over that never comes), the
+deliverer cancels the promise and offers the part to the next candidate, as for a robot that
+cannot take it; a robot it gave up on is not offered this part again on this trip, and a
+robot it has heard busy (not WAITING) in one state for longer than `patience` is offered
+nothing until it is heard in another state.
 """
 
 from __future__ import annotations
@@ -33,6 +41,10 @@ POLICIES = ("local-max", "probabilistic")
 MEET_TOLERANCE = 0.3
 """m: a deliverer that arrived where it was sent to meet an assembler is there even if the
 assembler's reported position has moved this little since."""
+PATIENCE = 120.0
+"""s: how long a deliverer waits for its chosen assembler while that robot's broadcast state
+does not change (an assembly takes seconds to a minute; a robot in one state for two minutes
+is stuck, or the hand-over cannot happen)."""
 
 
 class DelivererAgent:
@@ -40,7 +52,7 @@ class DelivererAgent:
 
     def __init__(self, robot_id: int, density: Density, part_types: tuple[str, ...],
                  depot: np.ndarray, policy: str, rng: np.random.Generator,
-                 max_retries: int = 3):
+                 max_retries: int = 3, patience: float = PATIENCE):
         if policy not in POLICIES:
             raise ConfigError(f"unknown delivery policy {policy!r}; choose one of "
                               f"{', '.join(POLICIES)}")
@@ -51,6 +63,7 @@ class DelivererAgent:
         self.policy = policy
         self.rng = rng
         self.max_retries = max_retries
+        self.patience = patience
         self.state = DelivererState.IDLE
         self.target: np.ndarray | None = None
         self.chosen: int | None = None
@@ -60,6 +73,11 @@ class DelivererAgent:
         self.returning = False
         self.done = False
         self._target_fresh = False  # a target sampled at the depot, not yet visited
+        self._passed: frozenset[int] = frozenset()  # robots that did not take this part
+        self._watch: tuple | None = None  # (chosen, its state) as first heard, and when
+        self._watch_since = 0.0
+        self._heard_state: dict[int, tuple] = {}  # robot -> (state, heard in it since)
+        self._stuck: frozenset[int] = frozenset()  # busy in one state for over `patience`
 
     # -- decisions -----------------------------------------------------------------------
     def owner_of(self, q: np.ndarray, heard: dict[int, AssemblerBroadcast]) -> int | None:
@@ -87,6 +105,7 @@ class DelivererAgent:
         can place the part now. (Ranking by the type's demand first kept the total less
         balanced: mean max deviation 3.44 against 3.24 parts over 10 seeds of a-bridge.)"""
         u = self.types.index(part_type)
+        exclude = exclude | self._stuck
         ranked = sorted((j for j in candidates if j in heard and j not in exclude),
                         key=lambda j: (-heard[j].total_demand, -heard[j].demand[u], j))
         for j in ranked:
@@ -125,6 +144,17 @@ class DelivererAgent:
         action = None
         target = None
 
+        for j, b in heard.items():  # when each robot it hears last changed its state
+            if self._heard_state.get(j, (None,))[0] is not b.state:
+                self._heard_state[j] = (b.state, obs.time)
+        self._stuck = frozenset(
+            j for j, (state, since) in self._heard_state.items()
+            if state is not AssemblerState.WAITING and obs.time - since > self.patience)
+
+        if obs.carrying is None:  # a new trip: nothing promised, no robot passed over yet
+            self._passed = frozenset()
+            self._watch = None
+
         if self.state is DelivererState.IDLE and not self.done:
             self.state = DelivererState.TO_SOURCE
 
@@ -159,7 +189,7 @@ class DelivererAgent:
             self._target_fresh = False
             self.last_heard = heard
             self.candidates = self.candidates_at(self.target, heard)
-            self.chosen = self.pick(obs.carrying, self.candidates, heard)
+            self.chosen = self.pick(obs.carrying, self.candidates, heard, exclude=self._passed)
             if self.chosen is not None:
                 messages.append((self.chosen, Promise(self.id, obs.carrying)))
                 self.state = DelivererState.TO_ASSEMBLY
@@ -169,13 +199,23 @@ class DelivererAgent:
         goal = None
         if self.state is DelivererState.TO_ASSEMBLY:
             b = heard.get(self.chosen)
-            if b is None or (b.state is AssemblerState.WAITING
-                             and obs.carrying not in b.can_accept):
-                # gone out of range, or ready but unable to place this type now (its
-                # broadcast says so, wherever the deliverer is): next candidate by demand
+            if b is not None:
+                watch = (self.chosen, b.state)
+                if watch != self._watch:
+                    self._watch, self._watch_since = watch, obs.time
+            stuck = b is not None and (obs.time - self._watch_since > self.patience
+                                       or self.chosen in self._stuck)
+            if stuck:
+                self._passed = self._passed | {self.chosen}
+            if b is None or stuck or (b.state is AssemblerState.WAITING
+                                      and obs.carrying not in b.can_accept):
+                # gone out of range, ready but unable to place this type now (its
+                # broadcast says so, wherever the deliverer is), or no change in it for
+                # `patience`: next candidate by demand
                 messages.append((self.chosen, Promise(self.id, obs.carrying, cancel=True)))
+                self._watch = None
                 nxt = self.pick(obs.carrying, self.candidates, heard,
-                                exclude=frozenset({self.chosen}))
+                                exclude=self._passed | {self.chosen})
                 self.chosen = nxt
                 if nxt is None:
                     self._give_up_or_retry()

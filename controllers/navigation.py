@@ -66,8 +66,24 @@ def segment_hits_box(a: np.ndarray, b: np.ndarray, box: Box) -> bool:
     return True
 
 
-def plan_path(start: np.ndarray, goal: np.ndarray, obstacles: list[Box]) -> list[np.ndarray]:
-    """Shortest path from start to goal through the corners of the (inflated) boxes."""
+def plan_path(start: np.ndarray, goal: np.ndarray, obstacles: list[Box],
+              soft: list[Box] | tuple[Box, ...] = ()) -> list[np.ndarray]:
+    """Shortest path from start to goal through the corners of the (inflated) boxes.
+
+    `soft` boxes (robots standing about) are gone round like `obstacles` where that is
+    possible; where together they box the robot in, the path is planned round `obstacles`
+    alone. (Heading straight for the goal instead, through whatever is in the way, drove an
+    assembler through a-bridge-3d, where it stayed wedged: its place to stand had been
+    pushed out of one robot's box into another's.)"""
+    path, boxed_in = _plan(start, goal, [*obstacles, *soft])
+    if boxed_in and soft:
+        path, boxed_in = _plan(start, goal, list(obstacles))
+    return path
+
+
+def _plan(start: np.ndarray, goal: np.ndarray, obstacles: list[Box]
+          ) -> tuple[list[np.ndarray], bool]:
+    """plan_path, and whether no path was found (the path is then the goal alone)."""
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     wanted = goal
     for box in obstacles:
@@ -75,12 +91,14 @@ def plan_path(start: np.ndarray, goal: np.ndarray, obstacles: list[Box]) -> list
     if not np.array_equal(goal, wanted):
         # a goal inside a keep-out margin (a work pose beside the structure): plan to the
         # margin, then go straight in
-        return [*plan_path(start, goal, obstacles), wanted]
+        path, boxed_in = _plan(start, goal, obstacles)
+        return [*path, wanted], boxed_in
     exit_point = start
     for box in obstacles:  # starting inside a keep-out margin: first step out of it
         exit_point = box.inflated(0.01).push_out(exit_point)
     if not np.array_equal(exit_point, start):
-        return [exit_point, *plan_path(exit_point, goal, obstacles)]
+        path, boxed_in = _plan(exit_point, goal, obstacles)
+        return [exit_point, *path], boxed_in
     nodes = [start, goal]
     for box in obstacles:
         for c in box.inflated(0.02).corners():
@@ -110,14 +128,29 @@ def plan_path(start: np.ndarray, goal: np.ndarray, obstacles: list[Box]) -> list
                 prev[j] = i
                 heapq.heappush(queue, (nd, j))
     if 1 not in prev and not free(0, 1):
-        return [goal]  # boxed in: head for the goal and let the repulsion sort it out
+        return [goal], True  # boxed in: head for the goal and let the repulsion sort it out
     path = [goal]
     k = 1
     while k in prev:
         k = prev[k]
         if k != 0:
             path.append(nodes[k])
-    return path[::-1]
+    return path[::-1], False
+
+
+def waypoint_passed(base: np.ndarray, path: list[np.ndarray], obstacles: list[Box],
+                    radius: float = 0.15) -> bool:
+    """Is a base following `path` (two waypoints or more) done with the first one? It is
+    within `radius` of it, and the straight line from the base to the next waypoint crosses
+    no box that the planned leg from the waypoint does not cross. (A corner of a keep-out
+    margin taken early, from inside the margin, ran the next leg along the structure, and a
+    base pushed the last centimetres by another robot ended wedged in the structure.)"""
+    a, b = path[0], path[1]
+    if math.hypot(float(a[0] - base[0]), float(a[1] - base[1])) >= radius:
+        return False
+    here = np.asarray(base[:2], dtype=float)
+    return not any(segment_hits_box(here, b, o) and not segment_hits_box(a, b, o)
+                   for o in obstacles)
 
 
 @dataclass(frozen=True)

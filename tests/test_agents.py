@@ -125,6 +125,54 @@ def test_deliverer_cycle_depot_target_handover(truss):
     assert d.state is DelivererState.TO_SOURCE and np.array_equal(c.goal, depot)
 
 
+def test_deliverer_gives_up_on_a_robot_stuck_in_one_state(truss):
+    """A deliverer waiting for its chosen robot, heard in the same state for longer than its
+    patience (an assembly that never ends, or a hand-over that never comes), cancels the
+    promise and offers the part to the next candidate; the robot it left is not offered the
+    part again on this trip, and a robot whose state changes meanwhile is waited for."""
+    d = make_deliverer(truss)
+    busy = AssemblerState.ASSEMBLING
+    heard = {0: bc(0, [0.0, 0.0], (9, 9, 9), (1, 1, 1), (1,), state=busy, accept=()),
+             1: bc(1, [2.0, 0.0], (5, 5, 5), (1, 1, 1), (0,))}
+
+    def obs(t, pos, goal):
+        return DelivererObservation(0, t, np.asarray(pos, float), goal, True, "side", False,
+                                    None, tuple(heard.values()))
+
+    d.state, d.target = DelivererState.TO_TARGET, np.array([0.1, 0.0])
+    c = d.step(obs(0.0, d.target, d.target))
+    assert d.state is DelivererState.TO_ASSEMBLY and d.chosen == 0
+    here = d.target
+    for t in (10.0, 60.0, d.patience):  # busy, but not for longer than its patience
+        c = d.step(obs(t, here, here))
+        assert d.chosen == 0 and c.messages == () and np.array_equal(c.goal, here)
+    c = d.step(obs(d.patience + 1.0, here, here))
+    assert d.chosen == 1
+    assert c.messages == ((0, Promise(0, "side", cancel=True)), (1, Promise(0, "side")))
+    assert c.action == "approach" and c.target == 1
+    # robot 1 waits for a hand-over that does not come: given up on too; no one is left,
+    # so the deliverer samples a new target, where robot 0 is not asked again
+    d.step(obs(d.patience + 2.0, here, here))
+    c = d.step(obs(2.0 * d.patience + 3.0, here, here))
+    assert d.chosen is None and d.state is DelivererState.TO_TARGET and d.retries == 1
+    assert c.messages == ((1, Promise(0, "side", cancel=True)),)
+    assert d.pick("side", (0, 1), heard, exclude=d._passed) is None
+    # robot 0, heard ASSEMBLING since t = 0, is offered nothing on later trips either
+    d.step(DelivererObservation(0, 3.0 * d.patience, np.zeros(2), None, True, None, True,
+                                (5, 5, 5), tuple(heard.values())))
+    assert d._passed == frozenset() and d.pick("side", (0, 1), heard) == 1
+    # a chosen robot heard changing state is waited for afresh
+    d2 = make_deliverer(truss)
+    d2.state, d2.target = DelivererState.TO_TARGET, np.array([0.1, 0.0])
+    d2.step(obs(0.0, d2.target, d2.target))
+    heard[0] = bc(0, [0.0, 0.0], (9, 9, 9), (1, 1, 1), (1,),
+                  state=AssemblerState.MOVING_ASSEMBLY, accept=())
+    d2.step(obs(0.9 * d2.patience, here, here))
+    heard[0] = bc(0, [0.0, 0.0], (9, 9, 9), (1, 1, 1), (1,), state=busy, accept=())
+    d2.step(obs(1.5 * d2.patience, here, here))
+    assert d2.chosen == 0
+
+
 def test_assembler_cycle_and_demand(truss):
     density = target_density(truss)
     rules = BuildRules(truss)

@@ -357,12 +357,8 @@ def test_structure_at_the_edge_of_the_range_builds_finite():
     assert all(v == v for v in summary.values() if isinstance(v, float))
 
 
-@pytest.mark.xfail(strict=True, reason="controllers.coverage.local_step_limit returns the step "
-                   "after its root depending on the last bits, so a 1e-16 change moves the "
-                   "partition; the fix is known, but with it the a-bridge-3d physics build "
-                   "of seed 0 deadlocks (see local_step_limit's comment)")
 def test_moving_a_structure_within_range_keeps_its_result():
-    """A triangle 500 m away builds as at the origin, up to rounding (with the fix: 1e-8)."""
+    """A triangle 500 m away builds as at the origin, up to rounding (1e-8 measured)."""
     at_origin = trussim.build(parse_structure(triangle(0.0)), assemblers=2, deliverers=2)
     moved = trussim.build(parse_structure(triangle(500.0)), assemblers=2, deliverers=2)
     assert moved == pytest.approx(at_origin, rel=1e-6)  # the same up to rounding at 500 m

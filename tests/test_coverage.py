@@ -109,13 +109,11 @@ def test_local_step_limit_maximises_the_linearised_product():
     assert local_step_limit(m, np.abs(g)) == np.inf
 
 
-@pytest.mark.xfail(strict=True, reason="a known bug kept for now (see local_step_limit): "
-                   "with the fix the a-bridge-3d physics build of seed 0 deadlocks")
 def test_local_step_limit_returns_the_root_itself():
     """Wherever the linearised product has an interior maximum, the step is that root. (The
-    loop judges the old step converged but returns the next one, which may fall back to
-    bisection: half the root in 27 % of these cases, so the partition moves with the last bits
-    of its inputs, e.g. when the structure is shifted.)"""
+    loop once judged the old step converged but returned the next one, which may fall back to
+    bisection: half the root in 27 % of these cases, so the partition moved with the last bits
+    of its inputs, e.g. when the structure was shifted.)"""
     rng = np.random.default_rng(0)
     checked = 0
     for _ in range(3000):

@@ -11,6 +11,7 @@ from trussim.controllers.navigation import (
     drive_command,
     plan_path,
     segment_hits_box,
+    waypoint_passed,
 )
 
 
@@ -69,3 +70,36 @@ def test_no_robot_is_pushed_aside_inside_the_work_band():
     outside_band = Box(-0.5, 3.5, -0.3, 1.1)
     assert np.allclose(drive_command(pose, goal, True, 0.0, passer, params,
                                      keep_out=outside_band), pushed)
+
+
+def test_a_corner_is_not_cut_from_inside_the_margin():
+    """The a-bridge-3d seed 3 wedge: a base 0.14 m from the margin's corner waypoint, but
+    0.12 m inside the margin, went on straight along the structure; it keeps to the corner
+    until it is out of the margin. A final leg that goes into the margin by design (a work
+    pose on it) is taken as planned."""
+    margin = Box(-0.48, 3.48, -0.48, 0.98)
+    path = [np.array([3.50, -0.50]), np.array([1.5, -0.5])]
+    assert not waypoint_passed(np.array([3.516, -0.359, 0.0]), path, [margin])
+    assert waypoint_passed(np.array([3.49, -0.49, 0.0]), path, [margin])
+    assert not waypoint_passed(np.array([3.7, -0.5, 0.0]), path, [margin])  # not there yet
+    into = [np.array([1.5, -0.48]), np.array([1.5, -0.3])]  # margin edge, then the work pose
+    assert waypoint_passed(np.array([1.45, -0.55, 0.0]), into, [margin])
+
+
+def test_robots_that_box_a_robot_in_do_not_send_it_through_the_structure():
+    """The a-bridge-3d seed 0 wedge: an assembler behind the bridge at (1.8, 1.0) going to
+    stand at (1.5, -0.6) in front, the other three assemblers' boxes around it. Its goal,
+    pushed out of one box into another, could not be reached round them all, and the old
+    fallback (straight for the goal) drove it through the structure; it now goes round the
+    structure, past the robots."""
+    structure = Box(-0.05, 3.05, -0.05, 0.55).inflated(0.43)
+    robots = [Box(x, x, y, y).inflated(0.65) for x, y in ((0.8, 1.0), (1.25, -0.5), (2.45, -0.5))]
+    start, goal = np.array([1.8, 1.0]), np.array([1.5, -0.6])
+    assert len(plan_path(start, goal, [structure, *robots])) == 2  # the straight line
+    path = plan_path(start, goal, [structure], robots)
+    assert np.allclose(path[-1], goal)
+    pts = [start, *path]
+    assert not any(segment_hits_box(a, b, structure) for a, b in pairwise(pts))
+    # with room to go round them, the robots' boxes are gone round as before
+    one = plan_path(start, goal, [structure], robots[:1])
+    assert np.array_equal(one, plan_path(start, goal, [structure, robots[0]]))

@@ -1,10 +1,11 @@
 """Base navigation as a skill: a path to a pose, driving along it, giving way, and getting
 unstuck (a base that has not moved for a while steps aside, farther each time in a row).
 
-Paths go round the structure's footprint, the depot walls and the assemblers the robot senses
-near it (they stand still most of the time, often where a path along the structure would
-pass). Velocities come from :func:`trussim.controllers.navigation.drive_command`, which gives
-way to the robots the base senses.
+Paths go round the structure's footprint, the depot walls and, where they do not box it in,
+the assemblers the robot senses near it (they stand still most of the time, often where a
+path along the structure would pass). Velocities come from
+:func:`trussim.controllers.navigation.drive_command`, which gives way to the robots the base
+senses.
 """
 
 from __future__ import annotations
@@ -14,7 +15,13 @@ from collections.abc import Callable
 
 import numpy as np
 
-from trussim.controllers.navigation import Box, DriveParams, drive_command, plan_path
+from trussim.controllers.navigation import (
+    Box,
+    DriveParams,
+    drive_command,
+    plan_path,
+    waypoint_passed,
+)
 from trussim.envs.physics.bodies import Body, DelivererBody, Nav
 from trussim.envs.physics.params import PhysicsParams
 from trussim.envs.physics.senses import Senses
@@ -51,8 +58,8 @@ class Navigator:
         pose = pose() if callable(pose) else pose
         base = self.senses.bases[body.k]
         # a dock is inside the depot's keep-out margin by design: go straight there
-        path = [pose[:2].copy()] if precise else plan_path(base[:2], pose[:2],
-                                                           self.obstacles + self.parked(body.k))
+        path = [pose[:2].copy()] if precise else plan_path(base[:2], pose[:2], self.obstacles,
+                                                           self.parked(body.k))
         if precise:
             tol = self.docking.dock_tol if tol is None else tol
             yaw_tol = self.docking.dock_yaw_tol if yaw_tol is None else yaw_tol
@@ -97,7 +104,10 @@ class Navigator:
         side = base[:2] + reach * np.array([math.cos(angle), math.sin(angle)])
         for box in self.obstacles:
             side = box.push_out(side)
-        n.path = [side, *plan_path(side, n.pose[:2], self.obstacles)]
+        # (planned round the keep-out boxes: driven straight, a side step once put a base
+        # inside the structure)
+        n.path = [*plan_path(base[:2], side, self.obstacles),
+                  *plan_path(side, n.pose[:2], self.obstacles)]
         return False
 
     def drive(self, body: Body, working: bool, face: float | None = None) -> np.ndarray:
@@ -110,8 +120,8 @@ class Navigator:
             final = True
             waypoint = target[:2]
         else:
-            while len(n.path) > 1 and (np.linalg.norm(n.path[0] - base[:2])
-                                       < self.params.waypoint_reached):
+            while len(n.path) > 1 and waypoint_passed(base, n.path, self.obstacles,
+                                                      self.params.waypoint_reached):
                 n.path.pop(0)
             waypoint = n.path[0] if n.path else n.pose[:2]
             final = len(n.path) <= 1
