@@ -15,6 +15,7 @@ import math
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from enum import Enum, StrEnum
 
 import numpy as np
 
@@ -23,9 +24,11 @@ from trussim.controllers.construction import BuildRules
 from trussim.controllers.coverage import CoverageParams, EqualMassCoverage, cost
 from trussim.controllers.deliverer import POLICIES, DelivererAgent
 from trussim.controllers.messages import (
+    AssemblerBroadcast,
     AssemblerObservation,
     Command,
     DelivererObservation,
+    Promise,
 )
 from trussim.envs import runner
 from trussim.envs.coverage_run import CoverageRun, initial_deployment, run_coverage
@@ -33,7 +36,7 @@ from trussim.envs.ledger import PartLedger
 from trussim.envs.runner import Interrupt
 from trussim.envs.summary import BuildFacts, EventLog, shared_summary
 from trussim.envs.trace import algorithm_row, demand_deviation, trace_arrays
-from trussim.envs.world import GO_ON, Progress, Quantity, Step, SteppedByClosures
+from trussim.envs.world import GO_ON, Progress, Quantity, Step, Team
 from trussim.errors import ConfigError
 from trussim.models.density import Density, target_density
 from trussim.models.truss import Truss
@@ -132,8 +135,129 @@ class KinematicResult:
     density: Density = field(repr=False)
 
 
-class KinematicWorld(SteppedByClosures):
+class EventKind(StrEnum):
+    """What events.jsonl records of a kinematic build, one kind per line."""
+
+    PICKUP = "pickup"
+    RETURN = "return"
+    HANDOVER = "handover"
+    ASSEMBLING = "assembling"
+    PLACED = "placed"
+
+
+class Action(StrEnum):
+    """The Command actions the world carries out (agents write them as plain strings, which
+    compare equal to these)."""
+
+    PICKUP = "pickup"
+    RETURN = "return"
+    HANDOVER = "handover"
+    PLACE = "place"
+    ACCEPT = "accept"
+
+
+class Round(Enum):
+    """How one round at an instant ended, before the world looks at the clock."""
+
+    COMPLETE = "complete"  # every slot is filled
+    CHANGED = "changed"  # something moved on: another round at the same instant
+    SETTLED = "settled"  # nothing changed: time advances to the next event
+
+
+@dataclass
+class _Assembler:
+    """The world's side of one assembling robot: its body, the part in its hands, the slot it
+    is assembling, and the news its next observation brings."""
+
+    mover: _Mover
+    held: str | None = None  # type of the part in its hands
+    task: int | None = None  # the slot it is assembling
+    busy_until: float = math.inf  # when that assembly is done
+    received_from: int | None = None  # news: the deliverer whose hand-over it took
+    placed_slot: int | None = None  # news: the slot it finished
+    inbox: list[Promise] = field(default_factory=list)
+
+
+@dataclass
+class _Team:
+    """A team's decisions. An agent whose last step left its state as it was and whose
+    inputs are the same again would return the same command, so the world reuses it (a pure
+    speed-up; the tests check equal results): `memo` keeps each agent's inputs and command
+    while that holds, `asked` its inputs and state when it was last asked."""
+
+    agents: list
+    #: a command with messages is never reused: its messages go out once (deliverers)
+    once_if_messages: bool
+    commands: list[Command] = field(default_factory=list)
+    memo: list[tuple[tuple, Command] | None] = field(default_factory=list)
+    asked: list[tuple[tuple, Enum] | None] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.memo = [None] * len(self.agents)
+        self.asked = [None] * len(self.agents)
+
+    def keep(self, commands: list[Command | None]) -> None:
+        """The team's commands of this round, the remembered one where an agent was not
+        asked."""
+        agents, memo, asked, once = self.agents, self.memo, self.asked, self.once_if_messages
+        kept: list[Command] = []
+        for i, cmd in enumerate(commands):
+            if cmd is None:
+                kept.append(memo[i][1])
+                continue
+            kept.append(cmd)
+            sig, state = asked[i]
+            settled = agents[i].state is state and not (once and cmd.messages)
+            memo[i] = (sig, cmd) if settled else None
+        self.commands = kept
+
+
+@dataclass
+class _Record:
+    """What the run reports as it goes: events, trace frames, and the demand deviation at
+    each hand-over (the balance figure of the summary)."""
+
+    log: EventLog = field(default_factory=lambda: EventLog(9))
+    rows: list[dict] = field(default_factory=list)
+    deviations: list[float] = field(default_factory=list)
+    initial_deviation: float | None = None
+
+
+@dataclass
+class BuildState:
+    """Everything one build changes between `begin` and `finish`."""
+
+    coverage: CoverageRun
+    wall_coverage: float  # s of wall clock the coverage phase took
+    t0: float  # when construction starts: the end of the coverage phase
+    centres: np.ndarray  # the assemblers' virtual centres
+    final_cost: float  # H at the end of the coverage phase
+    assemblers: list[AssemblerAgent]
+    deliverers: list[DelivererAgent]
+    bodies: list[_Assembler]
+    d_movers: list[_Mover]
+    movers: list[_Mover]  # every robot, assemblers first
+    broadcasts: list[AssemblerBroadcast]  # the assemblers' latest, by id
+    a_team: _Team
+    d_team: _Team
+    record: _Record = field(default_factory=_Record)
+    t: float = 0.0
+    rounds_here: int = 0  # rounds at this instant so far
+    moved: bool = True  # robots moved since who-hears-whom was worked out
+    hears_a: np.ndarray | None = None  # [i, j]: assembler i hears assembler j
+    hears_d: np.ndarray | None = None  # [j, i]: deliverer j hears assembler i
+    everyone: bool = False  # every robot hears every assembler (the usual case)
+    before: list[Enum] = field(default_factory=list)  # every agent's state as the round began
+
+
+class KinematicWorld:
     """One build of `truss` by point robots, deterministic given the Generator."""
+
+    #: a world's name in its summary
+    name = "kinematic"
+    #: rounds between the runner's health checks: a NaN cannot spread far in 16 rounds, and
+    #: checking every round would cost a tenth of the build's time
+    health_every = 16
 
     def __init__(self, truss: Truss, config: KinematicConfig, rng: np.random.Generator,
                  coverage_params: CoverageParams | None = None):
@@ -156,7 +280,9 @@ class KinematicWorld(SteppedByClosures):
         diagonal = float(np.linalg.norm(site.upper - site.lower))
         self.livelock_time = max(1000.0, 100.0 * (2.0 * diagonal / config.speed
                                                   + config.assembly_time))
+        self.state: BuildState | None = None  # from begin()
 
+    # -- the run --------------------------------------------------------------------------
     def run_coverage(self) -> CoverageRun:
         """The coverage phase alone (Algorithm 1, line 2), from a copy of this world's
         Generator: a sweep runs it once for every build that shares the assemblers, the
@@ -166,12 +292,6 @@ class KinematicWorld(SteppedByClosures):
         initial = initial_deployment(self.density.site, self.depot, cfg.assemblers, rng)
         return run_coverage(self.coverage, initial, comm_range=cfg.comm_range,
                             max_steps=cfg.coverage_steps)
-
-    #: a world's name in its summary
-    name = "kinematic"
-    #: rounds between the runner's health checks: a NaN cannot spread far in 16 rounds, and
-    #: checking every round would cost a tenth of the build's time
-    health_every = 16
 
     def run(self, coverage: CoverageRun | None = None, *, interrupt: Interrupt | None = None,
             progress: Callable[[Progress], None] | None = None) -> KinematicResult:
@@ -195,293 +315,312 @@ class KinematicWorld(SteppedByClosures):
         self._given = (coverage, initial)
 
     def begin(self) -> Step:
-        """The coverage phase and the agents; the rounds are `step`'s. (The build's state
-        lives in this method's closures, as it did in the one loop it came from.)"""
-        wall0 = self._wall0
+        """The coverage phase (unless `prepare` was given one), then the agents at their
+        virtual centres and the deliverers at the depot."""
         cfg = self.config
         na, nd = cfg.assemblers, cfg.deliverers
         coverage, initial = self._given
         if coverage is None:
             coverage = run_coverage(self.coverage, initial, comm_range=cfg.comm_range,
                                     max_steps=cfg.coverage_steps)
-        wall_cov = time.perf_counter() - wall0
+        wall_coverage = time.perf_counter() - self._wall0
         centres = coverage.final_positions.copy()
-        t0 = coverage.duration
         seeds = self.rng.spawn(nd)
         assemblers = [AssemblerAgent(i, self.truss, self.rules, self.coverage, centres[i])
                       for i in range(na)]
         deliverers = [DelivererAgent(j, self.density, self.types, self.depot, cfg.policy,
                                      seeds[j], cfg.max_retries) for j in range(nd)]
-        a_move = [_Mover(centres[i].copy()) for i in range(na)]
-        d_move = [_Mover(self.depot.copy()) for _ in range(nd)]
-        a_held: list[str | None] = [None] * na
-        a_received: list[int | None] = [None] * na
-        a_placed: list[int | None] = [None] * na
-        a_busy_until = np.full(na, np.inf)
-        a_task: list[int | None] = [None] * na
-        inbox: list[list] = [[] for _ in range(na)]
-        # what each assembler announced at the end of coverage: its id and virtual centre
-        broadcasts = {i: a.broadcast(a_move[i].position) for i, a in enumerate(assemblers)}
-        ledger = self.ledger
-        log = EventLog(9)
-        events = log.events
-        trace_rows: list[dict] = []
-        H_final = cost(coverage.final_masses)
-        deviations: list[float] = []
-        initial_deviation: float | None = None
-        t = t0
-
-        def positions(movers):
-            return np.array([m.position for m in movers]).reshape(len(movers), cfg.dim)
-
-        def record(now: float) -> None:
-            trace_rows.append(algorithm_row(
-                now, np.vstack([positions(a_move), positions(d_move)]), assemblers,
-                deliverers, centres, H_final, ledger))
-
-        def deviation() -> float:
-            return demand_deviation(assemblers)
-
-        def event(kind: str, **info) -> None:
-            ledger.check()
-            log.add(t, kind, **info)
-
-        # an agent whose last step changed nothing and whose inputs are the same again would
-        # return the same command: reuse it (a pure speed-up; the tests check equal results)
-        a_memo: list = [None] * na
-        d_memo: list = [None] * nd
-        depot_bytes = self.depot.tobytes()
-        rounds_here = 0
-        moved = True
-
-        def observe_assemblers() -> list[AssemblerObservation | None]:
-            """What each assembler senses and hears in range at time t; None for one whose
-            inputs are those of its last, settled step (it would decide the same again)."""
-            nonlocal moved, aa, da, everyone, before
-            if moved:  # who hears whom changes only when the robots move
-                a_pos = positions(a_move)
-                d_pos = positions(d_move)
-                r = cfg.comm_range
-                aa = np.linalg.norm(a_pos[:, None, :] - a_pos[None, :, :], axis=2) <= r
-                da = np.linalg.norm(d_pos[:, None, :] - a_pos[None, :, :], axis=2) <= r
-                everyone = bool(aa.all() and da.all())  # the usual case: all within range
-                moved = False
-            before = [a.state for a in assemblers] + [d.state for d in deliverers]
-            out: list[AssemblerObservation | None] = []
-            all_bc = [broadcasts[j] for j in range(na)]
-            for i, agent in enumerate(assemblers):
-                near = ([b for j, b in enumerate(all_bc) if j != i] if everyone else
-                        [broadcasts[j] for j in np.flatnonzero(aa[i]) if j != i])
-                sig = (a_move[i].position.tobytes(), _bytes(a_move[i].goal), a_held[i],
-                       a_received[i], a_placed[i], tuple(map(id, near)))
-                if not inbox[i] and a_memo[i] is not None and a_memo[i][0] == sig:
-                    out.append(None)  # same inputs, settled agent: same command
-                    continue
-                out.append(AssemblerObservation(
-                    id=i, time=t, position=a_move[i].position.copy(),
-                    goal=None if a_move[i].goal is None else a_move[i].goal.copy(),
-                    arrived=a_move[i].arrived(), held=a_held[i], received_from=a_received[i],
-                    placed_slot=a_placed[i], inbox=tuple(inbox[i]), heard=tuple(near)))
-                inbox[i] = []
-                a_received[i] = None
-                a_placed[i] = None
-                a_sig[i], a_state[i] = sig, agent.state
-            return out
-
-        def command_assemblers(cmds: list[Command | None]) -> None:
-            """The assemblers' commands (a remembered one where None), their broadcasts."""
-            nonlocal a_cmds, a_bc, initial_deviation
-            a_cmds = []
-            for i, cmd in enumerate(cmds):
-                if cmd is None:
-                    a_cmds.append(a_memo[i][1])
-                    continue
-                a_cmds.append(cmd)
-                a_memo[i] = (a_sig[i], cmd) if assemblers[i].state is a_state[i] else None
-            for i, c in enumerate(a_cmds):
-                broadcasts[i] = c.broadcast
-            a_bc = [broadcasts[i] for i in range(na)]
-            if initial_deviation is None:
-                initial_deviation = deviation()
-                record(t)
-
-        def observe_deliverers() -> list[DelivererObservation | None]:
-            """What each deliverer senses and hears (the assemblers' new broadcasts)."""
-            out: list[DelivererObservation | None] = []
-            for j, agent in enumerate(deliverers):
-                p = d_move[j].position
-                near = list(a_bc) if everyone else [broadcasts[i] for i in np.flatnonzero(da[j])]
-                at_depot = p.tobytes() == depot_bytes
-                carrying = ledger.carried_type(j)
-                sig = (p.tobytes(), _bytes(d_move[j].goal), carrying,
-                       ledger.stock() if at_depot else None, tuple(map(id, near)))
-                if d_memo[j] is not None and d_memo[j][0] == sig:
-                    out.append(None)
-                    continue
-                out.append(DelivererObservation(
-                    id=j, time=t, position=p.copy(),
-                    goal=None if d_move[j].goal is None else d_move[j].goal.copy(),
-                    arrived=d_move[j].arrived(), carrying=carrying,
-                    at_depot=at_depot, depot_stock=ledger.stock() if at_depot else None,
-                    heard=tuple(near)))
-                d_sig[j], d_state[j] = sig, agent.state
-            return out
-
-        def command_deliverers(cmds: list[Command | None]) -> None:
-            nonlocal d_cmds
-            d_cmds = []
-            for j, cmd in enumerate(cmds):
-                if cmd is None:
-                    d_cmds.append(d_memo[j][1])
-                    continue
-                d_cmds.append(cmd)
-                d_memo[j] = ((d_sig[j], cmd) if deliverers[j].state is d_state[j]
-                             and not cmd.messages else None)
-
-        def advance() -> Step:
-            """The world carries the commands out; if nothing changed, it advances to the
-            next arrival or assembly completion."""
-            nonlocal rounds_here, t, moved
-            changed = any(c.messages for c in d_cmds)
-            # -- the world carries the commands out --------------------------------------
-            for i, c in enumerate(a_cmds):
-                changed |= _set_goal(a_move[i], c.goal)
-            for j, c in enumerate(d_cmds):
-                changed |= _set_goal(d_move[j], c.goal)
-                for to, msg in c.messages:
-                    inbox[to].append(msg)
-            for j, c in enumerate(d_cmds):
-                if c.action == "pickup" and np.array_equal(d_move[j].position, self.depot):
-                    part = ledger.dispense(c.target, j)
-                    if part is not None:
-                        changed = True
-                        event("pickup", robot=f"deliverer{j}", part=part, type=c.target)
-                elif c.action == "return" and np.array_equal(d_move[j].position, self.depot):
-                    part = ledger.restock(j)
-                    changed = True
-                    event("return", robot=f"deliverer{j}", part=part)
-                elif c.action == "handover":
-                    i = int(c.target)
-                    part_type = ledger.carried_type(j)
-                    ac = a_cmds[i]
-                    if (ac.action == "accept" and part_type in (ac.target or ())
-                            and a_held[i] is None
-                            and np.array_equal(d_move[j].position, a_move[i].position)):
-                        part = ledger.hand_over(j, i)
-                        a_held[i] = part_type
-                        a_received[i] = j
-                        changed = True
-                        event("handover", robot=f"deliverer{j}", to=f"assembler{i}",
-                              part=part, type=part_type)
-                        deviations.append(deviation())
-            for i, c in enumerate(a_cmds):
-                if c.action == "place" and a_task[i] is None:
-                    a_task[i] = int(c.target)
-                    a_busy_until[i] = t + cfg.assembly_time
-                    changed = True
-                    event("assembling", robot=f"assembler{i}", slot=self.truss.slots[a_task[i]].key)
-            after = [a.state for a in assemblers] + [d.state for d in deliverers]
-            changed |= before != after
-
-            if ledger.all_placed():
-                return Step(True, None)
-            if changed:
-                rounds_here += 1
-                if rounds_here > MAX_ROUNDS_PER_INSTANT:
-                    reason = f"livelock: robots kept changing their minds at t = {t:.3f} s"
-                    return Step(True, reason)
-                return GO_ON
-            rounds_here = 0
-            # -- advance to the next arrival or assembly completion ----------------------
-            speed = cfg.speed
-            dt_move = min([m.time_to_goal(speed) for m in a_move + d_move], default=np.inf)
-            dt_done = float(a_busy_until.min()) - t
-            dt = min(dt_move, dt_done)
-            if not np.isfinite(dt):
-                stock = ledger.stock()
-                reason = ("stalled: no robot can move or finish a part "
-                          f"(depot stock {dict(zip(self.types, stock, strict=True))}, "
-                          f"{ledger.placed_count()} of {ledger.total} placed)")
-                return Step(True, reason)
-            if t + dt - t0 > cfg.max_time:
-                reason = f"max-time: {cfg.max_time} s of construction reached"
-                return Step(True, reason)
-            for m in a_move + d_move:
-                m.advance(dt, speed)
-            moved = True
-            t = t + dt
-            for i in range(na):
-                if a_busy_until[i] <= t + 1e-12:
-                    slot = a_task[i]
-                    part = ledger.place(i, slot)
-                    a_busy_until[i] = np.inf
-                    a_task[i] = None
-                    a_held[i] = None
-                    a_placed[i] = slot
-                    event("placed", robot=f"assembler{i}", part=part,
-                          slot=self.truss.slots[slot].key, type=self.rules.type_of[slot])
-            record(t)
-
-            return GO_ON
-
-        def finish(reason: str | None) -> KinematicResult:
-            record(t)
-            wall = time.perf_counter() - wall0
-            travel = [m.travelled for m in d_move]
-            facts = BuildFacts(
-                "kinematic", self.truss.name, cfg.policy, self.rules.order, na, nd,
-                round(t - t0, 9), coverage, H_final, ledger, len(deviations),
-                np.array(travel), initial_deviation, max(deviations) if deviations else None)
-            summary = shared_summary(facts, reason is None, reason)
-            summary["coverage_settled"] = bool(coverage.settled)
-            timing = {"wall_s": wall, "coverage_wall_s": wall_cov,
-                      "construction_wall_s": wall - wall_cov, "events": len(events)}
-            trace = trace_arrays(trace_rows, coverage)
-            trace["depot"] = self.depot
-            return KinematicResult(summary, events, trace, timing, coverage, self.density)
-
-
-
-        def progress() -> Progress:
-            return Progress(ledger.placed_count(), ledger.total, t - t0, log.count("pickup"),
-                            log.count("return"))
-
-        def health() -> Iterator[Quantity]:
-            movers = a_move + d_move
-            names = self._names
-            yield Quantity("position", names, np.array([m.position for m in movers]))
-            goals = [m.goal if m.goal is not None else m.position for m in movers]
-            yield Quantity("goal", names, np.array(goals))
-            yield Quantity("mass", names[:na], np.array([a.mass for a in assemblers]))
-
-        aa = da = everyone = None
-        before: list = []
-        a_cmds: list[Command] = []
-        d_cmds: list[Command] = []
-        a_bc: list = []
-        a_sig: list = [None] * na  # an agent's inputs and state when it last decided
-        a_state: list = [None] * na
-        d_sig: list = [None] * nd
-        d_state: list = [None] * nd
-        # (by team: a tuple indexed by identity checks; an Enum's hash is a Python call,
-        # and the kinematic world asks six times a round)
-        self._observe = (observe_assemblers, observe_deliverers)
-        self._command = (command_assemblers, command_deliverers)
-        self._agents = (assemblers, deliverers)
-        self._advance, self._finish = advance, finish
-        self._progress, self._health = progress, health
-        self._movers = (a_move, d_move)
+        bodies = [_Assembler(_Mover(centres[i].copy())) for i in range(na)]
+        d_movers = [_Mover(self.depot.copy()) for _ in range(nd)]
+        self.state = BuildState(
+            coverage=coverage, wall_coverage=wall_coverage, t0=coverage.duration,
+            centres=centres, final_cost=cost(coverage.final_masses),
+            assemblers=assemblers, deliverers=deliverers, bodies=bodies, d_movers=d_movers,
+            movers=[b.mover for b in bodies] + d_movers,
+            # what each assembler announced at the end of coverage: its id and virtual centre
+            broadcasts=[a.broadcast(b.mover.position)
+                        for a, b in zip(assemblers, bodies, strict=True)],
+            a_team=_Team(assemblers, False), d_team=_Team(deliverers, True),
+            t=coverage.duration)
         if coverage.reason is not None and coverage.reason.startswith("not a partition"):
             # assemblers that hear no one each claim the whole site and place the same
             # slots: no build can follow from that
             return Step(True, coverage.reason)
         return GO_ON
 
+    def agents(self, team: Team) -> list:
+        s = self.state
+        return s.assemblers if team is Team.ASSEMBLERS else s.deliverers
+
+    def observe(self, team: Team) -> list:
+        if team is Team.ASSEMBLERS:
+            return self._observe_assemblers()
+        return self._observe_deliverers()
+
+    def command(self, team: Team, commands: list) -> None:
+        s = self.state
+        if team is Team.DELIVERERS:
+            s.d_team.keep(commands)
+            return
+        s.a_team.keep(commands)
+        s.broadcasts = [c.broadcast for c in s.a_team.commands]
+        rec = s.record
+        if rec.initial_deviation is None:  # the balance the assemblers start from
+            rec.initial_deviation = demand_deviation(s.assemblers)
+            self._record_frame()
+
+    def advance(self) -> Step:
+        """The world carries the round's commands out; once a round changes nothing, time
+        jumps to the next arrival or assembly completion."""
+        s = self.state
+        outcome = self._carry_out()
+        if outcome is Round.COMPLETE:
+            return Step(True, None)
+        if outcome is Round.CHANGED:
+            s.rounds_here += 1
+            if s.rounds_here > MAX_ROUNDS_PER_INSTANT:
+                return Step(True, f"livelock: robots kept changing their minds at "
+                                  f"t = {s.t:.3f} s")
+            return GO_ON
+        s.rounds_here = 0
+        return self._next_event()
+
+    def finish(self, reason: str | None) -> KinematicResult:
+        """The result of a build that ended with `reason` (None: complete)."""
+        s = self.state
+        self._record_frame()
+        wall = time.perf_counter() - self._wall0
+        cfg, rec = self.config, s.record
+        facts = BuildFacts(
+            "kinematic", self.truss.name, cfg.policy, self.rules.order, cfg.assemblers,
+            cfg.deliverers, round(s.t - s.t0, 9), s.coverage, s.final_cost, self.ledger,
+            len(rec.deviations), np.array([m.travelled for m in s.d_movers]),
+            rec.initial_deviation, max(rec.deviations) if rec.deviations else None)
+        summary = shared_summary(facts, reason is None, reason)
+        summary["coverage_settled"] = bool(s.coverage.settled)
+        timing = {"wall_s": wall, "coverage_wall_s": s.wall_coverage,
+                  "construction_wall_s": wall - s.wall_coverage,
+                  "events": len(rec.log.events)}
+        trace = trace_arrays(rec.rows, s.coverage)
+        trace["depot"] = self.depot
+        return KinematicResult(summary, rec.log.events, trace, timing, s.coverage,
+                               self.density)
+
+    def progress(self) -> Progress:
+        s, ledger = self.state, self.ledger
+        log = s.record.log
+        return Progress(ledger.placed_count(), ledger.total, s.t - s.t0,
+                        log.count(EventKind.PICKUP), log.count(EventKind.RETURN))
+
     def health(self) -> Iterator[Quantity]:
-        return self._health()
+        s, names = self.state, self._names
+        yield Quantity("position", names, np.array([m.position for m in s.movers]))
+        goals = [m.goal if m.goal is not None else m.position for m in s.movers]
+        yield Quantity("goal", names, np.array(goals))
+        yield Quantity("mass", names[:self.config.assemblers],
+                       np.array([a.mass for a in s.assemblers]))
 
     def fail_robot(self, robot: str) -> None:
         raise ConfigError(f"cannot fail {robot}: robot failures are not simulated yet")
+
+    # -- observations -----------------------------------------------------------------------
+    def _hear(self) -> None:
+        """Who hears whom: it changes only when the robots move."""
+        s, r, dim = self.state, self.config.comm_range, self.config.dim
+        a_pos = np.array([b.mover.position for b in s.bodies]).reshape(len(s.bodies), dim)
+        d_pos = np.array([m.position for m in s.d_movers]).reshape(len(s.d_movers), dim)
+        s.hears_a = np.linalg.norm(a_pos[:, None, :] - a_pos[None, :, :], axis=2) <= r
+        s.hears_d = np.linalg.norm(d_pos[:, None, :] - a_pos[None, :, :], axis=2) <= r
+        s.everyone = bool(s.hears_a.all() and s.hears_d.all())
+        s.moved = False
+
+    def _observe_assemblers(self) -> list[AssemblerObservation | None]:
+        """What each assembler senses and hears in range now; None for one whose inputs are
+        those of its last, settled step (it would decide the same again)."""
+        s = self.state
+        if s.moved:
+            self._hear()
+        s.before = [a.state for a in s.assemblers] + [d.state for d in s.deliverers]
+        t, everyone, hears = s.t, s.everyone, s.hears_a
+        broadcasts, memo, asked = s.broadcasts, s.a_team.memo, s.a_team.asked
+        ids = tuple(map(id, broadcasts))
+        out: list[AssemblerObservation | None] = []
+        for i, (agent, body) in enumerate(zip(s.assemblers, s.bodies, strict=True)):
+            if everyone:
+                near = broadcasts[:i] + broadcasts[i + 1:]
+                near_ids = ids[:i] + ids[i + 1:]
+            else:
+                near = [broadcasts[j] for j in np.flatnonzero(hears[i]) if j != i]
+                near_ids = tuple(map(id, near))
+            m = body.mover
+            sig = (m.position.tobytes(), _bytes(m.goal), body.held, body.received_from,
+                   body.placed_slot, near_ids)
+            if not body.inbox and memo[i] is not None and memo[i][0] == sig:
+                out.append(None)  # same inputs, settled agent: same command
+                continue
+            out.append(AssemblerObservation(
+                id=i, time=t, position=m.position.copy(),
+                goal=None if m.goal is None else m.goal.copy(), arrived=m.arrived(),
+                held=body.held, received_from=body.received_from,
+                placed_slot=body.placed_slot, inbox=tuple(body.inbox), heard=tuple(near)))
+            body.inbox = []
+            body.received_from = body.placed_slot = None
+            asked[i] = (sig, agent.state)
+        return out
+
+    def _observe_deliverers(self) -> list[DelivererObservation | None]:
+        """What each deliverer senses and hears: the assemblers' broadcasts of this round."""
+        s, ledger = self.state, self.ledger
+        t, everyone, hears = s.t, s.everyone, s.hears_d
+        broadcasts, memo, asked = s.broadcasts, s.d_team.memo, s.d_team.asked
+        depot_bytes = self.depot.tobytes()
+        if everyone:
+            heard_all = tuple(broadcasts)
+            ids_all = tuple(map(id, broadcasts))
+        out: list[DelivererObservation | None] = []
+        for j, (agent, m) in enumerate(zip(s.deliverers, s.d_movers, strict=True)):
+            if everyone:
+                heard, near_ids = heard_all, ids_all
+            else:
+                heard = tuple([broadcasts[i] for i in np.flatnonzero(hears[j])])
+                near_ids = tuple(map(id, heard))
+            p = m.position
+            p_bytes = p.tobytes()
+            at_depot = p_bytes == depot_bytes
+            carrying = ledger.carried_type(j)
+            stock = ledger.stock() if at_depot else None
+            sig = (p_bytes, _bytes(m.goal), carrying, stock, near_ids)
+            if memo[j] is not None and memo[j][0] == sig:
+                out.append(None)
+                continue
+            out.append(DelivererObservation(
+                id=j, time=t, position=p.copy(), goal=None if m.goal is None else m.goal.copy(),
+                arrived=m.arrived(), carrying=carrying, at_depot=at_depot, depot_stock=stock,
+                heard=heard))
+            asked[j] = (sig, agent.state)
+        return out
+
+    # -- carrying commands out -------------------------------------------------------------
+    def _carry_out(self) -> Round:
+        """Goals and messages first, then pick-ups, returns and hand-overs, then assembly
+        starts; whether anything changed decides whether the instant goes on."""
+        s = self.state
+        a_cmds, d_cmds = s.a_team.commands, s.d_team.commands
+        changed = any(c.messages for c in d_cmds)
+        for body, c in zip(s.bodies, a_cmds, strict=True):
+            changed |= _set_goal(body.mover, c.goal)
+        for m, c in zip(s.d_movers, d_cmds, strict=True):
+            changed |= _set_goal(m, c.goal)
+            for to, msg in c.messages:
+                s.bodies[to].inbox.append(msg)
+        changed |= self._deliverer_actions(d_cmds, a_cmds)
+        changed |= self._start_assemblies(a_cmds)
+        after = [a.state for a in s.assemblers] + [d.state for d in s.deliverers]
+        changed |= s.before != after
+        if self.ledger.all_placed():
+            return Round.COMPLETE
+        return Round.CHANGED if changed else Round.SETTLED
+
+    def _deliverer_actions(self, d_cmds: list[Command], a_cmds: list[Command]) -> bool:
+        """Pick-ups and returns at the depot, hand-overs to an assembler that accepts the
+        part where the two robots meet; True if any took place."""
+        s, ledger, depot = self.state, self.ledger, self.depot
+        changed = False
+        for j, c in enumerate(d_cmds):
+            action, position = c.action, s.d_movers[j].position
+            if action == Action.PICKUP and np.array_equal(position, depot):
+                part = ledger.dispense(c.target, j)
+                if part is not None:
+                    changed = True
+                    self._event(EventKind.PICKUP, robot=f"deliverer{j}", part=part,
+                                type=c.target)
+            elif action == Action.RETURN and np.array_equal(position, depot):
+                part = ledger.restock(j)
+                changed = True
+                self._event(EventKind.RETURN, robot=f"deliverer{j}", part=part)
+            elif action == Action.HANDOVER:
+                changed |= self._hand_over(j, int(c.target), a_cmds)
+        return changed
+
+    def _hand_over(self, j: int, i: int, a_cmds: list[Command]) -> bool:
+        """Deliverer j gives its part to assembler i if i accepts that type, has free hands
+        and stands where j does."""
+        s, ledger = self.state, self.ledger
+        part_type = ledger.carried_type(j)
+        ac, body = a_cmds[i], s.bodies[i]
+        if not (ac.action == Action.ACCEPT and part_type in (ac.target or ())
+                and body.held is None
+                and np.array_equal(s.d_movers[j].position, body.mover.position)):
+            return False
+        part = ledger.hand_over(j, i)
+        body.held = part_type
+        body.received_from = j
+        self._event(EventKind.HANDOVER, robot=f"deliverer{j}", to=f"assembler{i}", part=part,
+                    type=part_type)
+        s.record.deviations.append(demand_deviation(s.assemblers))
+        return True
+
+    def _start_assemblies(self, a_cmds: list[Command]) -> bool:
+        """Assemblers told to place start their T_a of work on the slot; True if any did."""
+        s = self.state
+        changed = False
+        for i, (body, c) in enumerate(zip(s.bodies, a_cmds, strict=True)):
+            if c.action == Action.PLACE and body.task is None:
+                body.task = int(c.target)
+                body.busy_until = s.t + self.config.assembly_time
+                changed = True
+                self._event(EventKind.ASSEMBLING, robot=f"assembler{i}",
+                            slot=self.truss.slots[body.task].key)
+        return changed
+
+    # -- time -------------------------------------------------------------------------------
+    def _next_event(self) -> Step:
+        """Move every robot on to the next arrival or assembly completion, and finish the
+        assemblies due then; over if nothing can happen any more or time is up."""
+        s, cfg, ledger = self.state, self.config, self.ledger
+        speed = cfg.speed
+        dt_move = min([m.time_to_goal(speed) for m in s.movers], default=np.inf)
+        dt_done = min(b.busy_until for b in s.bodies) - s.t
+        dt = min(dt_move, dt_done)
+        if not np.isfinite(dt):
+            stock = dict(zip(self.types, ledger.stock(), strict=True))
+            return Step(True, f"stalled: no robot can move or finish a part (depot stock "
+                              f"{stock}, {ledger.placed_count()} of {ledger.total} placed)")
+        if s.t + dt - s.t0 > cfg.max_time:
+            return Step(True, f"max-time: {cfg.max_time} s of construction reached")
+        for m in s.movers:
+            m.advance(dt, speed)
+        s.moved = True
+        s.t = s.t + dt
+        for i, body in enumerate(s.bodies):
+            if body.busy_until <= s.t + 1e-12:
+                self._place(i, body)
+        self._record_frame()
+        return GO_ON
+
+    def _place(self, i: int, body: _Assembler) -> None:
+        """Assembler i's part goes into the slot it was assembling."""
+        slot = body.task
+        part = self.ledger.place(i, slot)
+        body.busy_until = math.inf
+        body.task = body.held = None
+        body.placed_slot = slot
+        self._event(EventKind.PLACED, robot=f"assembler{i}", part=part,
+                    slot=self.truss.slots[slot].key, type=self.rules.type_of[slot])
+
+    # -- the record ---------------------------------------------------------------------------
+    def _event(self, kind: EventKind, **info) -> None:
+        """One line of events.jsonl, after the ledger's conservation check."""
+        self.ledger.check()
+        self.state.record.log.add(self.state.t, kind.value, **info)
+
+    def _record_frame(self) -> None:
+        """One trace.npz frame at the present time."""
+        s = self.state
+        n, dim = len(s.movers), self.config.dim
+        positions = np.array([m.position for m in s.movers]).reshape(n, dim)
+        s.record.rows.append(algorithm_row(s.t, positions, s.assemblers, s.deliverers,
+                                           s.centres, s.final_cost, self.ledger))
 
 
 def _bytes(a: np.ndarray | None) -> bytes | None:

@@ -77,7 +77,7 @@ def after_steps(cls, n: int, action):
 # -- non-finite values ---------------------------------------------------------------------
 def test_nan_position_names_the_robot(tmp_path, monkeypatch):
     def poison(world):
-        world._movers[1][2].position = np.full(2, np.nan)  # deliverer2
+        world.state.d_movers[2].position = np.full(2, np.nan)  # deliverer2
 
     monkeypatch.setattr(KinematicWorld, "advance", after_steps(KinematicWorld, 200, poison))
     code, summary = kinematic_build(tmp_path)
@@ -120,7 +120,7 @@ def test_observe_gives_only_what_is_in_range():
                            np.random.default_rng(0))
     world.prepare()
     assert not world.begin().over
-    world._movers[0][0].position = world._movers[0][0].position + np.array([0.0, 3 * r])
+    world.state.movers[0].position = world.state.movers[0].position + np.array([0.0, 3 * r])
     a_obs = world.observe(Team.ASSEMBLERS)
     world.command(Team.ASSEMBLERS, [world.agents(Team.ASSEMBLERS)[i].step(o)
                                     for i, o in enumerate(a_obs)])
