@@ -129,24 +129,26 @@ class PartLedger:
         return {name: int((self.status == k).sum()) for k, name in enumerate(STATUS_NAMES)}
 
     def check(self) -> None:
-        """Conservation: every part in exactly one place, every placed part in its own slot."""
-        if sum(self.counts().values()) != self.total:
+        """Conservation: every part in exactly one place, every placed part in its own slot.
+        (Both worlds check at every event: a few whole-array counts, not one scan per
+        status and type.)"""
+        status = self.status
+        if status.size and (status.min() < 0 or status.max() >= len(STATUS_NAMES)):
             raise ConservationError(f"part statuses do not add up: {self.counts()}")
-        placed = self.status == PLACED
-        if placed.sum() != self.slot_placed.sum():
+        counts = np.bincount(status, minlength=len(STATUS_NAMES))
+        if counts[PLACED] != np.count_nonzero(self.slot_placed):
             raise ConservationError("placed parts and filled slots disagree")
-        held_or_carried = (self.status == CARRIED) | (self.status == HELD)
+        held_or_carried = (status == CARRIED) | (status == HELD)
         if (self.holder[held_or_carried] < 0).any():
             raise ConservationError("a carried part has no carrier")
-        for status in (CARRIED, HELD):
-            holders = self.holder[self.status == status]
-            if len(set(holders.tolist())) != holders.size:
-                raise ConservationError(f"a robot has two parts ({STATUS_NAMES[status]})")
-            index = {int(self.holder[p]): int(p) for p in np.flatnonzero(self.status == status)}
-            if index != self._by_holder[status]:
-                raise ConservationError(f"the {STATUS_NAMES[status]} index disagrees with the "
+        for code in (CARRIED, HELD):
+            parts = np.flatnonzero(status == code).tolist()
+            holders = self.holder[parts].tolist()
+            if len(set(holders)) != len(holders):
+                raise ConservationError(f"a robot has two parts ({STATUS_NAMES[code]})")
+            if dict(zip(holders, parts, strict=True)) != self._by_holder[code]:
+                raise ConservationError(f"the {STATUS_NAMES[code]} index disagrees with the "
                                         "part statuses")
-        in_depot = self.status == DEPOT
-        if self._stock != [int((in_depot & (self.part_type == k)).sum())
-                           for k in range(len(self.types))]:
+        stock = np.bincount(self.part_type[status == DEPOT], minlength=len(self.types))
+        if self._stock != stock.tolist():
             raise ConservationError("the depot stock count disagrees with the part statuses")
