@@ -270,6 +270,7 @@ class KinematicWorld:
         self.rules = BuildRules(truss, config.order)
         self.types = truss.part_types
         self.depot = depot_position(self.density)
+        self._depot_bytes = self.depot.tobytes()  # a deliverer is at the depot: these bytes
         self.ledger = PartLedger(truss, self.types)
         self._names = tuple([f"assembler{i}" for i in range(config.assemblers)]
                             + [f"deliverer{j}" for j in range(config.deliverers)])
@@ -473,7 +474,7 @@ class KinematicWorld:
         s, ledger = self.state, self.ledger
         t, everyone, hears = s.t, s.everyone, s.hears_d
         broadcasts, memo, asked = s.broadcasts, s.d_team.memo, s.d_team.asked
-        depot_bytes = self.depot.tobytes()
+        depot_bytes = self._depot_bytes
         if everyone:
             heard_all = tuple(broadcasts)
             ids_all = tuple(map(id, broadcasts))

@@ -25,7 +25,6 @@ from trussim.envs.runfolder import (
     write_run_folder,
 )
 from trussim.envs.runner import Interrupt
-from trussim.envs.states import write_states
 from trussim.envs.trace import write_trace
 from trussim.envs.world import Progress
 from trussim.errors import ConfigError
@@ -236,7 +235,10 @@ def _build_physics(truss: Truss, *, assemblers: int, deliverers: int, comm_range
                    out: str | os.PathLike | None, progress,
                    report: Callable[[Progress], None] | None = None,
                    interrupt: Interrupt | None = None) -> dict:
+    # physics-only modules are imported here, not at the top: a kinematic build does without
+    # MuJoCo's scene and part meshes (trimesh), most of a small build's start-up time
     from trussim.envs.physics import CONTROL_DT, PhysicsConfig, PhysicsWorld
+    from trussim.envs.states import write_states
     from trussim.models.robots import TIMESTEP
 
     config = PhysicsConfig(assemblers=assemblers, deliverers=deliverers, policy=policy,
