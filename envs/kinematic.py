@@ -317,7 +317,8 @@ class KinematicWorld:
 
     def begin(self) -> Step:
         """The coverage phase (unless `prepare` was given one), then the agents at their
-        virtual centres and the deliverers at the depot."""
+        virtual centres and the deliverers at the depot. Here, not in `prepare`: once the
+        run has started, an error in the coverage phase ends it with a folder."""
         cfg = self.config
         na, nd = cfg.assemblers, cfg.deliverers
         coverage, initial = self._given
@@ -350,15 +351,20 @@ class KinematicWorld:
         return GO_ON
 
     def agents(self, team: Team) -> list:
+        """The team's agents, for the runner to make them decide."""
         s = self.state
         return s.assemblers if team is Team.ASSEMBLERS else s.deliverers
 
     def observe(self, team: Team) -> list:
+        """One observation per robot of the team (None: it keeps its last command)."""
         if team is Team.ASSEMBLERS:
             return self._observe_assemblers()
         return self._observe_deliverers()
 
     def command(self, team: Team, commands: list) -> None:
+        """The team's decisions of this round; the assemblers' broadcasts are what the
+        deliverers hear next, and their first round sets the balance the build starts
+        from."""
         s = self.state
         if team is Team.DELIVERERS:
             s.d_team.keep(commands)
@@ -408,12 +414,15 @@ class KinematicWorld:
                                self.density)
 
     def progress(self) -> Progress:
+        """Parts placed, construction time, pick-ups and returns: the runner's progress line
+        and livelock rule."""
         s, ledger = self.state, self.ledger
         log = s.record.log
         return Progress(ledger.placed_count(), ledger.total, s.t - s.t0,
                         log.count(EventKind.PICKUP), log.count(EventKind.RETURN))
 
     def health(self) -> Iterator[Quantity]:
+        """What must stay finite, named by robot: positions, goals, region masses."""
         s, names = self.state, self._names
         yield Quantity("position", names, np.array([m.position for m in s.movers]))
         goals = [m.goal if m.goal is not None else m.position for m in s.movers]
