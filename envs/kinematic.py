@@ -237,6 +237,7 @@ class BuildState:
     bodies: list[_Assembler]
     d_movers: list[_Mover]
     movers: list[_Mover]  # every robot, assemblers first
+    everybody: list  # every agent, assemblers first
     broadcasts: list[AssemblerBroadcast]  # the assemblers' latest, by id
     a_team: _Team
     d_team: _Team
@@ -338,7 +339,7 @@ class KinematicWorld:
             coverage=coverage, wall_coverage=wall_coverage, t0=coverage.duration,
             centres=centres, final_cost=cost(coverage.final_masses),
             assemblers=assemblers, deliverers=deliverers, bodies=bodies, d_movers=d_movers,
-            movers=[b.mover for b in bodies] + d_movers,
+            movers=[b.mover for b in bodies] + d_movers, everybody=assemblers + deliverers,
             # what each assembler announced at the end of coverage: its id and virtual centre
             broadcasts=[a.broadcast(b.mover.position)
                         for a, b in zip(assemblers, bodies, strict=True)],
@@ -450,7 +451,7 @@ class KinematicWorld:
         s = self.state
         if s.moved:
             self._hear()
-        s.before = [a.state for a in s.assemblers] + [d.state for d in s.deliverers]
+        s.before = [a.state for a in s.everybody]
         t, everyone, hears = s.t, s.everyone, s.hears_a
         broadcasts, memo, asked = s.broadcasts, s.a_team.memo, s.a_team.asked
         ids = tuple(map(id, broadcasts))
@@ -525,8 +526,7 @@ class KinematicWorld:
                 s.bodies[to].inbox.append(msg)
         changed |= self._deliverer_actions(d_cmds, a_cmds)
         changed |= self._start_assemblies(a_cmds)
-        after = [a.state for a in s.assemblers] + [d.state for d in s.deliverers]
-        changed |= s.before != after
+        changed |= s.before != [a.state for a in s.everybody]
         if self.ledger.all_placed():
             return Round.COMPLETE
         return Round.CHANGED if changed else Round.SETTLED
