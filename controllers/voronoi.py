@@ -114,11 +114,17 @@ def region_polygon(
     return np.asarray(verts, dtype=float).reshape(-1, 2), np.asarray(vlabels, dtype=int)
 
 
+def _successors(a: np.ndarray) -> np.ndarray:
+    """Each vertex's successor around the polygon: np.roll(a, -1, axis=0), the same numbers,
+    without np.roll's general-purpose set-up (three calls per robot per coverage step)."""
+    return np.concatenate((a[1:], a[:1]))
+
+
 def polygon_area(verts: np.ndarray) -> float:
     if len(verts) < 3:
         return 0.0
     x, y = verts[:, 0], verts[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    return 0.5 * float(np.dot(x, _successors(y)) - np.dot(_successors(x), y))
 
 
 def _right_triangle_mass(h_signed: np.ndarray, t_a: np.ndarray, t_b: np.ndarray
@@ -184,7 +190,7 @@ def _integrate_regions(lower: np.ndarray, upper: np.ndarray, regions: list[_Regi
                                                  axis=1))
         m = len(verts)
         ea.append(verts)
-        eb.append(np.roll(verts, -1, axis=0))
+        eb.append(_successors(verts))
         e_reg.append(np.full(m, r))
         e_lab.append(labels)
         pe.append(np.repeat(np.arange(n_edges, n_edges + m), near.size))
@@ -243,7 +249,7 @@ def polygon_gaussian_mass(verts: np.ndarray, centres: np.ndarray, weights: np.nd
     if len(verts) < 3:
         return 0.0
     a = np.repeat(verts, len(centres), axis=0)
-    b = np.repeat(np.roll(verts, -1, axis=0), len(centres), axis=0)
+    b = np.repeat(_successors(verts), len(centres), axis=0)
     c = np.tile(centres, (len(verts), 1))
     d, length, s0, _ = _pair_geometry(a, b, c)
     rel = (a - c) / sigma
