@@ -120,6 +120,12 @@ def _successors(a: np.ndarray) -> np.ndarray:
     return np.concatenate((a[1:], a[:1]))
 
 
+def _cycled(a: np.ndarray, times: int) -> np.ndarray:
+    """A 1-D array repeated end to end: np.tile(a, times), the same numbers, by the two
+    array methods np.tile itself uses, without its general-purpose set-up."""
+    return a.reshape(1, -1).repeat(times, axis=0).reshape(-1)
+
+
 def polygon_area(verts: np.ndarray) -> float:
     if len(verts) < 3:
         return 0.0
@@ -194,8 +200,8 @@ def _integrate_regions(lower: np.ndarray, upper: np.ndarray, regions: list[_Regi
         e_reg.append(np.full(m, r))
         e_lab.append(labels)
         pe.append(np.repeat(np.arange(n_edges, n_edges + m), near.size))
-        pk.append(np.tile(near, m))
-        pw.append(np.tile(w[near], m))
+        pk.append(_cycled(near, m))
+        pw.append(_cycled(w[near], m))
         n_edges += m
     out: list = [(0.0, {}, verts) for verts, _ in polys]
     if not n_edges:
