@@ -26,7 +26,6 @@ from trussim.envs.runfolder import (
     write_run_folder,
 )
 from trussim.envs.runner import Interrupt
-from trussim.envs.states import write_states
 from trussim.envs.trace import write_trace
 from trussim.envs.world import Progress
 from trussim.errors import ConfigError
@@ -243,7 +242,10 @@ def _build_physics(truss: Truss, config: PhysicsConfig, *, seed: int,
                    out: str | os.PathLike | None, progress,
                    report: Callable[[Progress], None] | None = None,
                    interrupt: Interrupt | None = None) -> dict:
+    # physics-only modules are imported here, not at the top: a kinematic build does without
+    # MuJoCo's scene and part meshes (trimesh), most of a small build's start-up time
     from trussim.envs.physics import PhysicsWorld
+    from trussim.envs.states import write_states
     from trussim.models.robots import TIMESTEP
 
     if out is not None:
