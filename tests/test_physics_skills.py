@@ -261,6 +261,23 @@ def test_a_deliverer_docks_picks_up_and_returns_a_part():
     assert len(back) == 1 and back[0]["offset_mm"] <= 1e3 * world.params.docking.pickup_gate
 
 
+def test_a_deliverer_passing_a_dispenser_does_not_hook_on_its_pegs():
+    """Where deliverer2 of a-bridge-3d seed 5 stood for good (its fork hooked between a
+    dispenser's pegs, pinned while commanded at full speed): it now drives out to the
+    staging pose it was heading for."""
+    world = PhysicsWorld(load_structure("a-bridge-3d"), PhysicsConfig(), np.random.default_rng(5))
+    assert not world.begin().over
+    body = world.d_bodies[2]
+    move_base(world, body.k, (-0.23, -7.71))  # inside the keep-out box of the south wall
+    staging = np.array([2.5, -9.46, math.pi / 2])
+    world.crew.navigator.go(body, (Goal.STAGING, 217, 0), staging, tol=0.25, yaw_tol=math.pi)
+    assert drive_to(world, body, 30.0)
+    m = world.model
+    for r in world.scene.deliverers:
+        fork = m.geom(f"{r.names.prefix}fork_front_left").id
+        assert m.geom_contype[fork] == m.geom_conaffinity[fork] == 0
+
+
 # -- the hand-over ---------------------------------------------------------------------------
 def test_an_assembler_takes_a_part_from_a_deliverer_beside_it():
     world = make_world()

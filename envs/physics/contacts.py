@@ -3,7 +3,10 @@
 Arms touch only the ground (the IK plans no path around the structure); a part in the depot
 or in transit touches only the ground and the depot, so a docking fork cannot push its
 neighbours along their rails; a placed part also touches robot chassis
-(:meth:`Structure.solidify`), so bases collide with the structure and with each other.
+(:meth:`Structure.solidify`), so bases collide with the structure and with each other. A
+deliverer's cradle forks touch nothing: a part rides its cradle on a weld, and a fork that
+got in among the pegs of a dispenser it was passing hooked on them and pinned its base for
+good (a-bridge-3d seed 5).
 """
 
 from __future__ import annotations
@@ -16,6 +19,9 @@ from trussim.models.scene import Scene
 
 def filter_contacts(model: mujoco.MjModel, scene: Scene) -> None:
     part_geoms = {p.geom_id for p in scene.parts.values()}
+    forks = {model.geom(f"{r.names.prefix}{name}").id for r in scene.deliverers
+             for name in ("fork_front_left", "fork_front_right", "fork_rear_left",
+                          "fork_rear_right")}
     arm_bodies = set()
     for r in scene.assemblers:
         for name in r.names.bodies:
@@ -29,3 +35,5 @@ def filter_contacts(model: mujoco.MjModel, scene: Scene) -> None:
             model.geom_conaffinity[g] &= ~BIT_PARTS
         if g in part_geoms:
             model.geom_conaffinity[g] = BIT_GROUND
+        if g in forks:
+            model.geom_contype[g] = model.geom_conaffinity[g] = 0
