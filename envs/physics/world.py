@@ -33,7 +33,6 @@ from trussim.envs.physics.config import PhysicsConfig
 from trussim.envs.physics.contacts import filter_contacts
 from trussim.envs.physics.crew import Crew
 from trussim.envs.physics.depot import Depot
-from trussim.envs.physics.handover import Grasp
 from trussim.envs.physics.parts import PartBodies
 from trussim.envs.physics.placement import Placement, PlaceStage
 from trussim.envs.physics.result import BuildEnd, PhysicsResult, owners
@@ -270,9 +269,6 @@ class PhysicsWorld:
     def restanding(self, body) -> bool:
         p = body.procedure
         return isinstance(p, Placement) and p.stage is PlaceStage.RESTAND
-
-    def grasping(self, body) -> bool:
-        return isinstance(body.procedure, Grasp)
 
     def progress(self) -> Progress:
         log = self.crew.journal.log
