@@ -1,10 +1,18 @@
 """The assembling robot's state machine: IDLE, WAITING, MOVING_ASSEMBLY, ASSEMBLING.
 
-An assembler owns the slots of the structure in its Voronoi region (around its virtual
-centre). It tells everyone in range what its region still needs (demanding mass, per part
-type and in total, less what deliverers have promised it) and how many parts of each type it
-could place now; it takes a part in a hand-over only when it can place it, and puts it at
-the most demanding placeable slot of its region.
+An assembler owns the slots of the structure in its Voronoi region, around a virtual centre
+that its coverage process keeps moving for the whole build (Algorithm 2,
+`virtual_centre.VirtualCentre`): IDLE while the first coverage runs (the robot follows its
+centre), WAITING once it and every robot it hears have settled. It tells everyone in range
+what its region still needs, the demanding mass D_i per part type (Sec. II-B: the integral
+over V_i of phi_t - rho, less what deliverers have promised it), and how many parts of each
+type it could place now; it takes a part in a hand-over only when it can place it, and puts
+it at the most demanding placeable slot of its region.
+
+What it knows placed it remembers: its own placements and every placement it has heard of,
+whoever reported it (robots pass on what they know), so that a placement by a robot that has
+since moved away or fallen silent is not forgotten. The slot it is assembling stays its own
+however its region moves, and robots that hear it leave that slot alone.
 """
 
 from __future__ import annotations
@@ -12,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from trussim.controllers.construction import BuildRules, slot_demand, slot_owners
-from trussim.controllers.coverage import CoverageObservation, EqualMassCoverage, Heard
+from trussim.controllers.coverage import EqualMassCoverage
 from trussim.controllers.messages import (
     AssemblerBroadcast,
     AssemblerObservation,
@@ -20,6 +28,7 @@ from trussim.controllers.messages import (
     Command,
     reached,
 )
+from trussim.controllers.virtual_centre import TICK_SLACK, Roster, VirtualCentre
 from trussim.models.truss import Truss
 
 #: The kernel that ranks slots spans this many shortest links: wide enough that a robot
@@ -29,34 +38,72 @@ DEMAND_SCALE_PER_LINK = 1.5
 
 
 class AssemblerAgent:
-    """One assembling robot's brain. Its memory is its own; its inputs are Observations."""
+    """One assembling robot's brain. Its memory is its own; its inputs are Observations.
+
+    `comm_range` and `max_speed` are the robots' radio range and top speed (what tells a
+    neighbour that fell silent from one that drove out of range)."""
 
     def __init__(self, robot_id: int, truss: Truss, rules: BuildRules,
-                 coverage: EqualMassCoverage, centre: np.ndarray):
+                 coverage: EqualMassCoverage, centre: np.ndarray, *,
+                 comm_range: float = np.inf, max_speed: float = 1.0):
         self.id = robot_id
         self.truss = truss
         self.rules = rules
         self.coverage = coverage
         self.dim = coverage.density.dim
         self.types = truss.part_types
-        self.centre = np.array(centre, dtype=float)
+        self.roster = Roster(robot_id, comm_range, max_speed)
+        self.cover = VirtualCentre(robot_id, coverage, centre, self.roster)
         self.state = AssemblerState.IDLE
         self.region: tuple[int, ...] = ()
         self.nearby: tuple[int, ...] = ()  # slots of its own and its neighbours' regions
         self.neighbours: tuple[int, ...] = ()
-        self.mass = 0.0
         self.own_placed: set[int] = set()
-        self._own_frozen: frozenset[int] = frozenset()
-        self._sources: tuple[frozenset[int], ...] = ()
-        self._broadcast_key: tuple | None = None
-        self._broadcast: AssemblerBroadcast | None = None
         self.known_placed: set[int] = set()
+        self._known_frozen: frozenset[int] = frozenset()
+        self._sources: tuple[frozenset[int], ...] = ()
+        self.claimed: frozenset[int] = frozenset()  # slots robots it hears are assembling
+        self._region_key: tuple | None = None
+        # whom it heard last, and the versions of what they said (all of it; the partition's)
+        self._heard_ids: tuple[int, ...] = ()
+        self._heard_versions: tuple[int, ...] = ()
+        self._heard_covers: tuple[int, ...] = ()
+        self._heard: tuple[AssemblerBroadcast, ...] = ()
+        self._broadcast_key: tuple | None = None
+        self._broadcast_where: bytes | None = None
+        self._broadcast: AssemblerBroadcast | None = None
+        self._content: dict = {}
+        self._version = 0
+        self._said_centre = np.zeros(0)  # the centre it last broadcast (kept while unchanged)
+        self._slot_points = np.array([sl.position[: self.dim] for sl in truss.slots])
+        self._cover_key: tuple | None = None
+        self._cover_version = 0
         self.promised: dict[int, str] = {}  # deliverer id -> part type on its way
         self.held: str | None = None
         self.task: int | None = None  # slot being assembled
         #: width of the kernel that scores how much unbuilt structure surrounds a slot
         self.demand_scale = DEMAND_SCALE_PER_LINK * min(lt.length
                                                         for lt in truss.link_types.values())
+        weights = coverage.density.weights
+        self._type_index = np.array([self.types.index(u) for u in rules.type_of])
+        self._unplaced = np.ones(len(rules.type_of))
+        #: the mass a promised part of each type takes off D_i: the type's mean weight
+        counts = np.bincount(self._type_index, minlength=len(self.types))
+        self.type_weight = np.bincount(self._type_index, weights=weights,
+                                       minlength=len(self.types)) / np.maximum(counts, 1)
+
+    @property
+    def centre(self) -> np.ndarray:
+        return self.cover.centre
+
+    @property
+    def mass(self) -> float:
+        return self.cover.mass
+
+    @property
+    def told(self) -> AssemblerBroadcast | None:
+        """Its latest broadcast: the demand it reports is what deliverers compare."""
+        return self._broadcast
 
     # -- what it knows -------------------------------------------------------------------
     def _reserved(self) -> dict[str, int]:
@@ -70,72 +117,129 @@ class AssemblerAgent:
     def unplaced(self) -> list[int]:
         return [k for k in self.region if k not in self.known_placed]
 
-    def demand(self) -> tuple[int, ...]:
-        """D_i per part type: parts of the region not yet placed and not yet promised."""
+    def demand(self) -> tuple[float, ...]:
+        """D_i per part type, in mass units (a connector weighs its degree, a link its
+        beta): the unplaced slots' Gaussian mass inside V_i, less the parts reserved for it."""
+        cell = self.cover.cell
+        if self.state is AssemblerState.IDLE or cell is None or cell.gaussian_mass is None:
+            return tuple(0.0 for _ in self.types)  # (no work of its own yet)
+        need = np.bincount(self._type_index, weights=cell.gaussian_mass * self._unplaced,
+                           minlength=len(self.types))
+        reserved = self._reserved()
+        return tuple(float(need[u] - reserved[t] * self.type_weight[u])
+                     for u, t in enumerate(self.types))
+
+    def demand_parts(self) -> tuple[int, ...]:
+        """Per part type: parts of the region not yet placed and not yet promised."""
         reserved = self._reserved()
         counts = dict.fromkeys(self.types, 0)
         for k in self.unplaced():
             counts[self.rules.type_of[k]] += 1
         return tuple(max(0, counts[u] - reserved[u]) for u in self.types)
 
+    def _options(self) -> list[int]:
+        """Slots of its region it could fill now (none that a robot it hears is assembling)."""
+        options = self.rules.placeable_slots(self.region, self.known_placed)
+        if not self.claimed:
+            return options
+        return [k for k in options if k not in self.claimed or k == self.task]
+
     def placeable_counts(self) -> dict[str, int]:
         counts = dict.fromkeys(self.types, 0)
-        for k in self.rules.placeable_slots(self.region, self.known_placed):
+        for k in self._options():
             counts[self.rules.type_of[k]] += 1
         return counts
 
     def _learn_placed(self, heard: tuple[AssemblerBroadcast, ...]) -> None:
-        """Own placements plus what the Voronoi neighbours say they placed."""
-        sources = tuple(b.placed for b in heard if b.id in self.neighbours)
+        """Add what the robots it hears know placed; nothing is ever forgotten."""
+        sources = tuple(b.placed for b in heard)
         if len(sources) == len(self._sources) and all(
                 a is b for a, b in zip(sources, self._sources, strict=True)):
-            return  # nothing new from the neighbours (they resend the same sets)
+            return  # nothing new (robots resend the same sets)
         self._sources = sources
-        known = set(self.own_placed)
+        before = len(self.known_placed)
         for placed in sources:
-            known |= placed
-        self.known_placed = known
+            if not placed <= self.known_placed:
+                self.known_placed |= placed
+        if len(self.known_placed) != before:
+            self._placed_changed()
+
+    def _placed_changed(self) -> None:
+        self._known_frozen = frozenset(self.known_placed)
+        self._unplaced[list(self.known_placed)] = 0.0
+
+    def _update_region(self, heard: tuple[AssemblerBroadcast, ...]) -> None:
+        """Its slots: those nearest its centre among the centres it hears, and its task."""
+        key = (self.centre.tobytes(), self.task,
+               tuple((b.id, b.centre.tobytes()) for b in heard))
+        if key == self._region_key:
+            return
+        self._region_key = key
+        others = [(b.id, b.centre) for b in heard]
+        owners = slot_owners(self.truss, self.dim, self.id, self.centre, others,
+                             points=self._slot_points)
+        mine = owners == self.id
+        if self.task is not None:
+            mine[self.task] = True
+        self.region = tuple(int(k) for k in np.flatnonzero(mine))
+        cell = self.cover.cell
+        self.neighbours = cell.neighbours if cell is not None else ()
+        local = (owners[:, None] == np.array((self.id, *self.neighbours))[None, :]).any(axis=1)
+        self.nearby = tuple(int(k) for k in np.flatnonzero(local))
 
     def broadcast(self, position: np.ndarray) -> AssemblerBroadcast:
-        """What it tells the others; rebuilt only when something in it changed."""
-        key = (self.state, self.held, tuple(sorted(self.promised.items())),
-               len(self.known_placed), tuple(np.asarray(position, dtype=float).tolist()))
+        """What it tells the others; rebuilt only when something in it changed (a robot on
+        the move resends the same content from a new position)."""
+        cover, roster = self.cover, self.roster
+        key = (self.state, self.held, self.task, tuple(sorted(self.promised.items())),
+               len(self.known_placed), cover.mass, cover.settled, cover.resting,
+               roster.team, roster.gone, self.claimed, self.region, self.neighbours,
+               cover.centre.tobytes())
+        where = position.tobytes()
         if key == self._broadcast_key:
-            return self._broadcast
-        self._broadcast_key = key
-        self._broadcast = self._make_broadcast(position)
+            if where == self._broadcast_where:
+                return self._broadcast
+            content = self._content
+        else:
+            self._broadcast_key = key
+            content = self._content = self._make_content()
+            self._version += 1
+            content["version"] = self._version
+            cover_key = (content["centre"], content["mass"], content["settled"],
+                         content["covering"], content["team"], content["gone"])
+            if self._cover_key is None or any(
+                    a is not b and a != b for a, b in zip(cover_key[1:], self._cover_key[1:],
+                                                          strict=True)) or \
+                    cover_key[0] is not self._cover_key[0]:
+                self._cover_version += 1
+            self._cover_key = cover_key
+            content["cover_version"] = self._cover_version
+        self._broadcast_where = where
+        self._broadcast = AssemblerBroadcast(id=self.id, position=np.array(position,
+                                                                            dtype=float),
+                                             **content)
         return self._broadcast
 
-    def _make_broadcast(self, position: np.ndarray) -> AssemblerBroadcast:
+    def _make_content(self) -> dict:
         raw = self.placeable_counts()
         reserved = self._reserved()
         waiting = self.state is AssemblerState.WAITING and self.held is None
-        return AssemblerBroadcast(
-            id=self.id, position=np.array(position, dtype=float), centre=self.centre,
-            state=self.state, mass=self.mass, demand=self.demand(),
+        if self._said_centre.tobytes() != self.centre.tobytes():
+            self._said_centre = self.centre.copy()
+        return dict(
+            centre=self._said_centre, state=self.state, mass=self.mass,
+            demand=self.demand(),
             placeable=tuple(max(0, raw[u] - reserved[u]) for u in self.types),
             can_accept=tuple(u for u in self.types if waiting and raw[u] > 0),
-            neighbours=self.neighbours, placed=self._own_frozen)
+            neighbours=self.neighbours, placed=self._known_frozen, team=self.roster.team,
+            gone=self.roster.gone, settled=self.cover.settled,
+            covering=not self.cover.resting, task=self.task,
+            demand_parts=self.demand_parts())
 
     # -- the state machine ---------------------------------------------------------------
-    def start(self, heard: tuple[AssemblerBroadcast, ...]) -> None:
-        """IDLE -> WAITING: take the region around the virtual centre (Algorithm 5, line 1)."""
-        others = [(b.id, b.centre) for b in heard]
-        owners = slot_owners(self.truss, self.dim, self.id, self.centre, others)
-        obs = CoverageObservation(self.id, self.centre,
-                                  tuple(Heard(j, c, 0.0) for j, c in others))
-        cell = self.coverage.region(obs)
-        self.neighbours = cell.neighbours
-        self.mass = self.coverage.mass(cell)
-        self.region = tuple(int(k) for k in np.flatnonzero(owners == self.id))
-        local = np.isin(owners, (self.id, *self.neighbours))
-        self.nearby = tuple(int(k) for k in np.flatnonzero(local))
-        self.state = AssemblerState.WAITING
-
     def choose_slot(self, part_type: str) -> int:
         """The most demanding placeable slot of this type in the region (ties: lowest index)."""
-        options = [k for k in self.rules.placeable_slots(self.region, self.known_placed)
-                   if self.rules.type_of[k] == part_type]
+        options = [k for k in self._options() if self.rules.type_of[k] == part_type]
         if not options:
             raise RuntimeError(f"assembler{self.id} holds a {part_type} it cannot place")
         unbuilt = [k for k in self.nearby if k not in self.known_placed]
@@ -145,34 +249,68 @@ class AssemblerAgent:
     def work_position(self, slot: int) -> np.ndarray:
         return self.truss.slots[slot].position[: self.dim].copy()
 
-    def step(self, obs: AssemblerObservation) -> Command:
+    def _listen(self, obs: AssemblerObservation) -> tuple[AssemblerBroadcast, ...]:
+        """Messages, news of its own hands, and what the team says; its partition follows."""
         for msg in obs.inbox:
             if msg.cancel:
                 self.promised.pop(msg.sender, None)
             else:
                 self.promised[msg.sender] = msg.part_type
-        self._learn_placed(obs.heard)
+        raw = obs.heard
+        ids = tuple([b.id for b in raw])
+        versions = tuple([b.version for b in raw])
+        news = False  # for its partition: centres, masses, flags or the team changed
+        if ids != self._heard_ids or versions != self._heard_versions:
+            # (when only where robots are has changed, there is nothing to take in)
+            covers = tuple([b.cover_version for b in raw])
+            news = ids != self._heard_ids or covers != self._heard_covers
+            self._heard_ids, self._heard_versions, self._heard_covers = ids, versions, covers
+            if news:
+                self.roster.hear(obs.time, obs.position, raw)
+            team = self.roster.team
+            self._heard = tuple([b for b in raw if b.id in team])
+            self._learn_placed(self._heard)
+            self.claimed = frozenset([b.task for b in self._heard if b.task is not None])
+        heard = self._heard
         if obs.received_from is not None:
             self.promised.pop(obs.received_from, None)
         if obs.placed_slot is not None:
             self.own_placed.add(obs.placed_slot)
             self.known_placed.add(obs.placed_slot)
-            self._own_frozen = frozenset(self.own_placed)
+            self._placed_changed()
             self.held = None
             self.task = None
             self.state = AssemblerState.WAITING
+        cover = self.cover
+        if news or cover.cell is None or (obs.time + TICK_SLACK >= cover.next_tick
+                                          and not cover.resting):
+            cover.update(obs.time, heard)
+            news = True
+        # (its region is its work: not before the first coverage has placed it)
+        idle = self.state is AssemblerState.IDLE
+        if not idle and (news or self._region_key is None or self._region_key[1] != self.task):
+            self._update_region(heard)
+        return heard
 
-        if self.state is AssemblerState.IDLE:
-            self.start(obs.heard)
+    def step(self, obs: AssemblerObservation) -> Command:
+        heard = self._listen(obs)
+        if self.state is AssemblerState.IDLE and self.cover.resting:
+            # Algorithm 1, line 2 done: it and every robot it hears have settled
+            self.state = AssemblerState.WAITING
+            self._update_region(heard)
 
         goal = None
         action = None
         target = None
+        if self.state is AssemblerState.IDLE:
+            # the first coverage: the robot follows its centre (its arrival is no news)
+            goal, action = self.centre.copy(), "follow"
         if self.state is AssemblerState.WAITING:
             if obs.held is not None and self.held is None:
                 self.held = obs.held
                 self.task = self.choose_slot(obs.held)
                 self.state = AssemblerState.MOVING_ASSEMBLY
+                self._update_region(heard)  # (its task is its own, wherever V_i goes)
             else:
                 action = "accept"
         if self.state is AssemblerState.MOVING_ASSEMBLY:

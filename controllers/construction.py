@@ -14,16 +14,18 @@ from trussim.models.truss import Truss
 
 
 def slot_owners(truss: Truss, dim: int, own_id: int, own_centre: np.ndarray,
-                others: Sequence[tuple[int, np.ndarray]]) -> np.ndarray:
+                others: Sequence[tuple[int, np.ndarray]], points: np.ndarray | None = None
+                ) -> np.ndarray:
     """For every slot, the robot (among this one and those it hears) whose centre is nearest
     to its node or link midpoint, projected on Q. Ties go to the lower robot id, so
-    neighbours that hear each other agree on every slot."""
-    pts = np.array([s.position[:dim] for s in truss.slots])
-    ids = [own_id] + [j for j, _ in others]
+    neighbours that hear each other agree on every slot. `points`: the slots' positions
+    projected on Q, if the caller keeps them."""
+    pts = np.array([s.position[:dim] for s in truss.slots]) if points is None else points
+    ids = np.array([own_id] + [j for j, _ in others])
     centres = np.array([own_centre[:dim]] + [c[:dim] for _, c in others])
-    d2 = ((pts[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
-    best = d2.min(axis=1, keepdims=True)
-    return np.where(d2 == best, np.array(ids)[None, :], np.iinfo(int).max).min(axis=1)
+    order = np.argsort(ids, kind="stable")
+    d2 = ((pts[:, None, :] - centres[order][None, :, :]) ** 2).sum(axis=2)
+    return ids[order][d2.argmin(axis=1)]  # (argmin takes the first: the lowest id)
 
 
 #: "connected": the placement rules below (a structure grows from its grounded nodes);

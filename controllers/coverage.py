@@ -1,10 +1,11 @@
 """Equal-mass partitioning: the decentralized coverage controller of Eqs. 4-7.
 
-Each assembling robot i knows the target density phi_t, the team size n (so that an equal
-split has mass 1), its own position and what the robots within communication range broadcast:
-their positions and their masses. From the positions it builds its own Voronoi region
-(`voronoi.voronoi_cell`); from the region's shared faces it gets dM_j/dp_i for itself and each
-Voronoi neighbour j; with the neighbours' broadcast masses it forms
+Each assembling robot i knows the target density phi_t, the team size n it has learnt from
+messages (so that an equal split has mass 1), its own position and what the robots within
+communication range broadcast: their positions and their masses. From the positions it
+builds its own Voronoi region (`voronoi.voronoi_cell`); from the region's shared faces it
+gets dM_j/dp_i for itself and each Voronoi neighbour j;
+with the neighbours' broadcast masses it forms
 
     J_i = sum_{j in {i} u N_i} dM_j/dp_i * prod_{k in {i} u N_i, k != j} M_k        (Eq. 6)
 
@@ -18,18 +19,20 @@ through the `Heard` records passed in.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from trussim.controllers.voronoi import Cell, voronoi_cell
+from trussim.controllers.voronoi import Cell, cells_for, voronoi_cell
 from trussim.errors import ConfigError
 from trussim.models.density import Density
 
 
-@dataclass(frozen=True)
-class Heard:
-    """One robot's coverage broadcast: where it is and its normalised mass."""
+class Heard(NamedTuple):
+    """One robot's coverage broadcast: where it is and its normalised mass (a named tuple:
+    a robot makes one per neighbour per round)."""
 
     id: int
     position: np.ndarray
@@ -43,6 +46,18 @@ class CoverageObservation:
     id: int
     position: np.ndarray
     heard: tuple[Heard, ...]
+    team_size: int | None = None  # as the robot has learnt it (None: the controller's own)
+
+    @functools.cached_property
+    def cell_key(self) -> tuple:
+        """The inputs its region depends on, exactly (the cell memo's key)."""
+        return (self.position.tobytes(), tuple(h.id for h in self.heard),
+                b"".join(h.position.tobytes() for h in self.heard))
+
+    @functools.cached_property
+    def command_key(self) -> tuple:
+        """The inputs its command depends on, exactly."""
+        return (*self.cell_key, tuple(h.mass for h in self.heard), self.team_size)
 
 
 @dataclass(frozen=True)
@@ -53,7 +68,9 @@ class CoverageParams:
     lam: float = 0.1  # lambda, keeps the command finite where |J| = 0
     max_speed: float = 1.0  # m/s, the robot's top speed
     settle_speed: float = 1e-5  # m/s: below this a robot reports itself settled (stuck) ...
-    settle_imbalance: float = 0.02  # ... or when its local masses are all within this of 1
+    #: ... or when its own and its neighbours' masses are all within this of 1 (normalised
+    #: by the team size it has learnt)
+    settle_imbalance: float = 0.02
     dt: float = 0.1  # s, the control period the command will be held for
     #: discrete-time safeguard: a tick moves at most this fraction of the step that would
     #: maximise the robot's linearised local product (see `local_step_limit`); 1/2 because a
@@ -79,8 +96,14 @@ class CoverageCommand:
     settled: bool
 
 
+#: Regions and commands remembered by inputs; past this many the memo starts afresh.
+MEMO_SIZE = 20_000
+
+
 class EqualMassCoverage:
-    """One robot's coverage brain; the same object serves every robot (it keeps no state)."""
+    """The coverage brain; one object serves every robot of a team. It remembers regions and
+    commands by their exact inputs (a pure function's memo: the same inputs give the same
+    bytes, so a result is the same whether computed now, earlier or by a batch)."""
 
     def __init__(self, density: Density, n_robots: int, params: CoverageParams | None = None):
         if n_robots < 1:
@@ -88,30 +111,62 @@ class EqualMassCoverage:
         self.density = density
         self.n_robots = n_robots
         self.params = params or CoverageParams()
-        #: mass of an equal share; dividing by it makes an equal split 1 each
-        self.unit_mass = density.total_mass / n_robots
+        self._memo: dict[tuple, object] = {}
+        self._total_mass = density.total_mass
+
+    def unit_mass(self, team_size: int | None = None) -> float:
+        """Mass of an equal share; dividing by it makes an equal split 1 each."""
+        return self._total_mass / (team_size or self.n_robots)
+
+    def _remember(self, key: tuple, value):
+        if len(self._memo) >= MEMO_SIZE:
+            self._memo.clear()
+        self._memo[key] = value
+        return value
 
     def region(self, obs: CoverageObservation) -> Cell:
         """V_i from the robot's own position and the positions it heard."""
+        key = ("cell", *obs.cell_key)
+        cell = self._memo.get(key)
+        if cell is not None:
+            return cell
         ids = np.array([h.id for h in obs.heard], dtype=int)
         pos = (np.array([h.position for h in obs.heard], dtype=float)
                if obs.heard else np.zeros((0, self.density.dim)))
-        return voronoi_cell(self.density, obs.position, ids, pos)
+        return self._remember(key, voronoi_cell(self.density, obs.position, ids, pos))
 
-    def mass(self, cell: Cell) -> float:
+    def prefetch(self, observations: list[CoverageObservation]) -> None:
+        """Work out the regions of many robots in one batch (for speed): each is the cell its
+        robot would compute itself, bit for bit, and `region` then finds it remembered."""
+        todo = [o for o in observations if ("cell", *o.cell_key) not in self._memo]
+        if not todo:
+            return
+        requests = [(o.position, np.array([h.id for h in o.heard], dtype=int),
+                     np.array([h.position for h in o.heard], dtype=float).reshape(
+                         len(o.heard), self.density.dim)) for o in todo]
+        for o, cell in zip(todo, cells_for(self.density, requests), strict=True):
+            self._remember(("cell", *o.cell_key), cell)
+
+    def mass(self, cell: Cell, team_size: int | None = None) -> float:
         """Normalised mass M_Vi (1 = an equal share)."""
-        return cell.mass / self.unit_mass
+        return cell.mass / self.unit_mass(team_size)
 
     def command(self, obs: CoverageObservation, cell: Cell | None = None) -> CoverageCommand:
         """Eq. 7 from the robot's own region and its Voronoi neighbours' broadcast masses."""
-        if cell is None:
-            cell = self.region(obs)
+        key = ("command", *obs.command_key)
+        known = self._memo.get(key)
+        if known is not None:
+            return known
+        return self._remember(key, self._command(obs, cell or self.region(obs)))
+
+    def _command(self, obs: CoverageObservation, cell: Cell) -> CoverageCommand:
         heard_mass = {h.id: h.mass for h in obs.heard}
-        own = self.mass(cell)
+        unit = self.unit_mass(obs.team_size)
+        own = cell.mass / unit
         masses = np.array([own] + [heard_mass[j] for j in cell.neighbours])
         grads = np.vstack([cell.mass_gradient_self()[None, :] if cell.neighbours
                            else np.zeros((1, self.density.dim)),
-                           -cell.face_integrals]) / self.unit_mass
+                           -cell.face_integrals]) / unit
         # prod_{k != j} M_k for every j, without dividing (a mass may be zero)
         before = np.concatenate([[1.0], np.cumprod(masses)[:-1]])
         after = np.concatenate([np.cumprod(masses[::-1])[-2::-1], [1.0]])
@@ -173,6 +228,13 @@ def local_step_limit(masses: np.ndarray, slopes: np.ndarray) -> float:
 def cost(masses: np.ndarray) -> float:
     """H = H0 - prod M_i with normalised masses, so H0 = 1 and a perfect split gives 0."""
     return float(1.0 - np.prod(masses))
+
+
+def team_cost(raw_masses, total_mass: float, team_size: int) -> float:
+    """H of the team as it is now: each raw mass over an equal share of `team_size`."""
+    if team_size < 1 or len(raw_masses) == 0:
+        return float("nan")
+    return cost(np.asarray(raw_masses, dtype=float) * team_size / total_mass)
 
 
 def relative_spread(masses: np.ndarray) -> float:

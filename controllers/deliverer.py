@@ -155,7 +155,10 @@ class DelivererAgent:
             self._passed = frozenset()
             self._watch = None
 
-        if self.state is DelivererState.IDLE and not self.done:
+        if self.state is DelivererState.IDLE and not self.done and not any(
+                b.state is AssemblerState.IDLE for b in heard.values()):
+            # (Algorithm 1: delivery starts once the partition has placed the assemblers it
+            # hears; one that hears none goes to find them)
             self.state = DelivererState.TO_SOURCE
 
         if self.state is DelivererState.TO_ASSEMBLY and obs.carrying is None:

@@ -50,15 +50,27 @@ class AssemblerBroadcast:
     centre: np.ndarray  # its virtual centre: its region is the Voronoi cell of this point
     state: AssemblerState
     mass: float  # normalised region mass
-    demand: tuple[int, ...]  # D_i per part type: unplaced and unpromised parts of its region
+    #: D_i per part type (Sec. II-B): the integral over V_i of phi_t - rho through that
+    #: type's slot Gaussians, less the mass of the parts promised to it or in its hands
+    demand: tuple[float, ...]
     placeable: tuple[int, ...]  # per type: slots it can fill now, less parts promised to it
     can_accept: tuple[str, ...]  # types it would take in a hand-over right now
     neighbours: tuple[int, ...]  # its Voronoi neighbours (by virtual centres)
-    placed: frozenset[int]  # slots it has placed (neighbours use them for placement rules)
+    placed: frozenset[int]  # slots it knows placed, its own and heard (placement rules)
+    team: frozenset[int] = frozenset()  # the team as it knows it (how many share Q)
+    gone: frozenset[int] = frozenset()  # members it knows failed
+    settled: bool = True  # its coverage met its settling rule at its last decision
+    covering: bool = False  # its coverage will act on the next tick
+    task: int | None = None  # the slot it is assembling or going to: no one else takes it
+    demand_parts: tuple[int, ...] = ()  # per type: unplaced, unpromised parts of its region
+    #: counts its changes of everything but `position` (a robot on the move resends the
+    #: rest as it was: listeners skip what they have already taken in)
+    version: int = 0
+    cover_version: int = 0  # ... and of what it says for the partition (centre to `gone`)
 
     @property
-    def total_demand(self) -> int:
-        return int(sum(self.demand))
+    def total_demand(self) -> float:
+        return float(sum(self.demand))
 
 
 @dataclass(frozen=True)
@@ -113,8 +125,9 @@ class Command:
     """What a robot asks its world to do this tick.
 
     goal: where to go (None: stay). action: one of 'approach' (going to work on a slot, or to
-    meet an assembler), 'pickup', 'return', 'handover', 'place', 'accept' or None; `target`
-    names the part type, the robot or the slot.
+    meet an assembler), 'follow' (going after a goal that moves: its virtual centre), 'pickup',
+    'return', 'handover', 'place', 'accept' or None; `target` names the part type, the robot
+    or the slot.
     """
 
     goal: np.ndarray | None = None

@@ -23,7 +23,8 @@ derivative of the computed mass.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import functools
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.special import ndtr, owens_t
@@ -49,6 +50,19 @@ class Cell:
     neighbours: tuple[int, ...]
     face_integrals: np.ndarray  # (len(neighbours), dim)
     polygon: np.ndarray | None = None  # (V, 2) vertices, counter-clockwise (2D only)
+    #: (3D: per-Gaussian masses, from the slices; 2D: the density, to work them out)
+    source: np.ndarray | Density | None = field(default=None, repr=False, compare=False)
+
+    @functools.cached_property
+    def gaussian_mass(self) -> np.ndarray | None:
+        """w_k times the probability content of Gaussian k in the region, per Gaussian of
+        the density (the floor left out): with one Gaussian per slot, what a robot's
+        demanding mass integrates (Sec. II-B), slot by slot. Worked out when first asked
+        (a robot wants it once its region has stopped moving)."""
+        if not isinstance(self.source, Density):
+            return self.source
+        d = self.source
+        return polygon_gaussian_masses(self.polygon, d.centres, d.weights, d.sigma)
 
     def mass_gradient_self(self) -> np.ndarray:
         """dM_i/dp_i."""
@@ -175,9 +189,12 @@ class _Region:
 
 
 def _integrate_regions(lower: np.ndarray, upper: np.ndarray, regions: list[_Region],
-                       centres: np.ndarray, sigma: float, floor: float
-                       ) -> list[tuple[float, dict[int, tuple[np.ndarray, float]], np.ndarray]]:
-    """Mass and per-face (moment, plain integral) of many regions in one vectorised pass.
+                       centres: np.ndarray, sigma: float, floor: float,
+                       per_gaussian: bool = False
+                       ) -> list[tuple[float, dict[int, tuple[np.ndarray, float]], np.ndarray,
+                                       np.ndarray]]:
+    """Mass, per-face (moment, plain integral), polygon and per-Gaussian mass of many
+    regions in one vectorised pass.
 
     A region's pairs (edge x nearby Gaussian) form one contiguous block and every sum runs in
     the same order whether a region is integrated alone or with others, so a robot computing
@@ -203,7 +220,8 @@ def _integrate_regions(lower: np.ndarray, upper: np.ndarray, regions: list[_Regi
         pk.append(_cycled(near, m))
         pw.append(_cycled(w[near], m))
         n_edges += m
-    out: list = [(0.0, {}, verts) for verts, _ in polys]
+    n_gauss = len(centres)
+    out: list = [(0.0, {}, verts, np.zeros(n_gauss)) for verts, _ in polys]
     if not n_edges:
         return out
     ea_, eb_ = np.concatenate(ea), np.concatenate(eb)
@@ -216,7 +234,11 @@ def _integrate_regions(lower: np.ndarray, upper: np.ndarray, regions: list[_Regi
     h_signed = rel[:, 0] * d[:, 1] - rel[:, 1] * d[:, 0]
     t_a = -s0 / sigma
     tri = _right_triangle_mass(h_signed, t_a, t_a + length / sigma)
-    gauss = np.bincount(e_reg_[pe_], weights=pw_ * tri, minlength=len(regions))
+    weighted = pw_ * tri
+    gauss = np.bincount(e_reg_[pe_], weights=weighted, minlength=len(regions))
+    by_gaussian = (np.bincount(e_reg_[pe_] * n_gauss + pk_, weights=weighted,
+                               minlength=len(regions) * n_gauss).reshape(len(regions), n_gauss)
+                   if per_gaussian else np.zeros((len(regions), 0)))
     # faces: closed-form line integrals along every edge shared with a neighbour
     inner = e_lab_[pe_] != _BOX_LABEL
     amp = pw_[inner] / (2.0 * np.pi * sigma**2) * np.exp(-0.5 * h2[inner] / sigma**2)
@@ -245,7 +267,7 @@ def _integrate_regions(lower: np.ndarray, upper: np.ndarray, regions: list[_Regi
                 faces[key] = (faces[key][0] + moment, faces[key][1] + plain)
             else:
                 faces[key] = (moment, plain)
-        out[r] = (mass, faces, verts)
+        out[r] = (mass, faces, verts, by_gaussian[r])
     return out
 
 
@@ -265,6 +287,30 @@ def polygon_gaussian_mass(verts: np.ndarray, centres: np.ndarray, weights: np.nd
     return float(tri @ np.tile(weights, len(verts)))
 
 
+def polygon_gaussian_masses(verts: np.ndarray, centres: np.ndarray, weights: np.ndarray,
+                            sigma: float) -> np.ndarray:
+    """w_k times the exact integral of N(c_k, sigma^2 I) over a convex CCW polygon, for
+    every k (`polygon_gaussian_mass` is their sum)."""
+    out = np.zeros(len(centres))
+    if len(verts) < 3:
+        return out
+    reach = _FAR * sigma
+    near = np.flatnonzero((weights > 0.0) & np.all((centres >= verts.min(axis=0) - reach)
+                                                   & (centres <= verts.max(axis=0) + reach),
+                                                   axis=1))
+    m = len(verts)
+    a = np.repeat(verts, near.size, axis=0)
+    b = np.repeat(_successors(verts), near.size, axis=0)
+    k = _cycled(near, m)
+    d, length, s0, _ = _pair_geometry(a, b, centres[k])
+    rel = (a - centres[k]) / sigma
+    h_signed = rel[:, 0] * d[:, 1] - rel[:, 1] * d[:, 0]
+    t_a = -s0 / sigma
+    tri = _right_triangle_mass(h_signed, t_a, t_a + length / sigma)
+    out += np.bincount(k, weights=weights[k] * tri, minlength=len(centres))
+    return out
+
+
 def _bisectors(p: np.ndarray, ids: np.ndarray, others: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ids = np.asarray(ids, dtype=int).reshape(-1)
@@ -278,17 +324,26 @@ def team_cells(density: Density, positions: np.ndarray, heard: list[np.ndarray])
     """Every robot's own region, computed together for speed: robot i uses only its own
     position and those of the robots it hears (`heard[i]`), exactly as `voronoi_cell`."""
     positions = np.asarray(positions, dtype=float)
+    return cells_for(density, [(positions[i], np.asarray(ids, dtype=int), positions[ids])
+                               for i, ids in enumerate(heard)])
+
+
+def cells_for(density: Density, requests: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+              ) -> list[Cell]:
+    """Many regions in one batch, each from (own position, heard ids, heard positions),
+    bit for bit as `voronoi_cell` computes it alone."""
     if density.dim == 3:
-        return [voronoi_cell(density, positions[i], ids, positions[ids])
-                for i, ids in enumerate(heard)]
+        return [voronoi_cell(density, p, ids, others) for p, ids, others in requests]
     site = density.site
-    parts = [_bisectors(positions[i], ids, positions[ids]) for i, ids in enumerate(heard)]
-    regions = [_Region(diff, offsets, ids, positions[i], density.weights)
+    origins = [np.asarray(p, dtype=float) for p, _, _ in requests]
+    parts = [_bisectors(p, ids, others) for p, (_, ids, others) in zip(origins, requests,
+                                                                         strict=True)]
+    regions = [_Region(diff, offsets, ids, origins[i], density.weights)
                for i, (ids, diff, offsets) in enumerate(parts)]
     results = _integrate_regions(site.lower, site.upper, regions, density.centres,
                                  density.sigma, density.floor)
-    return [_assemble(mass, faces, parts[i][1], parts[i][0], 2, verts)
-            for i, (mass, faces, verts) in enumerate(results)]
+    return [_assemble(mass, faces, parts[i][1], parts[i][0], 2, verts, density)
+            for i, (mass, faces, verts, _) in enumerate(results)]
 
 
 def voronoi_cell(
@@ -300,10 +355,10 @@ def voronoi_cell(
     ids, diff, offsets = _bisectors(p, neighbour_ids, neighbour_positions)
     site = density.site
     if density.dim == 2:
-        ((mass, faces, verts),) = _integrate_regions(
+        ((mass, faces, verts, _),) = _integrate_regions(
             site.lower, site.upper, [_Region(diff, offsets, ids, p, density.weights)],
             density.centres, density.sigma, density.floor)
-        return _assemble(mass, faces, diff, ids, dim=2, polygon=verts)
+        return _assemble(mass, faces, diff, ids, dim=2, polygon=verts, source=density)
     return _voronoi_cell_3d(density, p, ids, diff, offsets)
 
 
@@ -334,20 +389,23 @@ def _voronoi_cell_3d(
                            density.weights * norm1 * np.exp(-0.5 * ((cz - z) / sigma) ** 2), 0.0)
         regions.append(_Region(normals, offsets - diff[:, 2] * z, ids, p[:2], w_slice))
     results = _integrate_regions(site.lower[:2], site.upper[:2], regions, density.centres[:, :2],
-                                 sigma, density.floor)
+                                 sigma, density.floor, per_gaussian=True)
     mass = 0.0
+    per_gaussian = np.zeros(len(density.centres))
     faces: dict[int, np.ndarray] = {}
-    for z, wz, (m, slice_faces, _) in zip(zs, zw, results, strict=True):
+    for z, wz, (m, slice_faces, _, slice_gaussians) in zip(zs, zw, results, strict=True):
         mass += wz * m
+        per_gaussian += wz * slice_gaussians
         for lab, (mom, i0) in slice_faces.items():
             vec = np.array([mom[0], mom[1], (z - p[2]) * i0]) * wz
             faces[lab] = faces.get(lab, 0.0) + vec
-    return _assemble(mass, {k: (v, 0.0) for k, v in faces.items()}, diff, ids, dim=3)
+    return _assemble(mass, {k: (v, 0.0) for k, v in faces.items()}, diff, ids, dim=3,
+                     source=per_gaussian)
 
 
 def _assemble(
     mass: float, faces: dict, diff: np.ndarray, ids: np.ndarray, dim: int,
-    polygon: np.ndarray | None = None,
+    polygon: np.ndarray | None = None, source: np.ndarray | Density | None = None,
 ) -> Cell:
     neighbours = tuple(sorted(faces))
     integrals = np.zeros((len(neighbours), dim))
@@ -355,4 +413,4 @@ def _assemble(
     for r, j in enumerate(neighbours):
         sep = float(np.linalg.norm(diff[index[j], :2]))
         integrals[r] = faces[j][0] / sep
-    return Cell(float(mass), neighbours, integrals, polygon)
+    return Cell(float(mass), neighbours, integrals, polygon, source)

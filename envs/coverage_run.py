@@ -1,14 +1,14 @@
 """Runs the coverage phase for a team of point robots: the world side of Algorithm 1, line 2.
 
-Each tick has the two rounds a real team would have: every robot computes its region and
-mass from the positions it hears and broadcasts the mass; then every robot computes its
-command from its own Observation. The runner only carries messages (within communication
-range) and integrates the velocities; all decisions are the controller's.
+Each robot runs its own `VirtualCentre`, as an assembler does inside a build; the runner only
+carries broadcasts (within communication range) in synchronous rounds at each tick, until
+no broadcast changes. `coverage_round` is one tick's regions and commands for a whole team
+at once (benchmarks and gradient tests).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -18,8 +18,9 @@ from trussim.controllers.coverage import (
     Heard,
     cost,
 )
+from trussim.controllers.virtual_centre import Roster, VirtualCentre
 from trussim.controllers.voronoi import Cell, team_cells
-from trussim.errors import ConfigError
+from trussim.errors import ConfigError, InternalError
 from trussim.models.density import Site
 
 #: The team leaves the depot in a row along the front edge of Q (the low-y side, where the
@@ -58,6 +59,37 @@ class CoverageRun:
     @property
     def final_masses(self) -> np.ndarray:
         return self.masses[-1]
+
+    @property
+    def final_cost(self) -> float:
+        """H when the phase ended (NaN for a phase without a single tick)."""
+        return float(self.cost[-1]) if self.cost.size else float("nan")
+
+
+@dataclass
+class FirstCoverage:
+    """A build's first coverage (Algorithm 1, line 2), recorded tick by tick until every
+    assembler has left IDLE: what a CoverageRun of the coverage phase alone would hold."""
+
+    dt: float
+    positions: list[np.ndarray] = field(default_factory=list)
+    masses: list[np.ndarray] = field(default_factory=list)
+    end: float | None = None  # when the last assembler left IDLE
+    wall: float = 0.0  # s of wall clock until then
+
+    @property
+    def done(self) -> bool:
+        return self.end is not None
+
+    def record(self, centres: np.ndarray, masses: np.ndarray) -> None:
+        self.positions.append(np.array(centres, dtype=float))
+        self.masses.append(np.array(masses, dtype=float))
+
+    def run(self, reason: str | None = None) -> CoverageRun:
+        masses = np.array(self.masses)
+        return CoverageRun(np.array(self.positions), masses,
+                           np.array([cost(m) for m in masses]), self.done and reason is None,
+                           self.dt, reason if self.done else "the first coverage did not end")
 
 
 def within_range(positions: np.ndarray, comm_range: float) -> list[np.ndarray]:
@@ -110,37 +142,81 @@ def coverage_round(controller: EqualMassCoverage, positions: np.ndarray, comm_ra
     return cells, masses, observations
 
 
+@dataclass(frozen=True)
+class CentreNews:
+    """A point robot's coverage broadcast (it stands at its virtual centre)."""
+
+    id: int
+    centre: np.ndarray
+    position: np.ndarray
+    mass: float
+    team: frozenset[int]
+    gone: frozenset[int]
+    settled: bool
+    resting: bool = False
+
+    def same_as(self, other: CentreNews) -> bool:
+        return (self.centre.tobytes() == other.centre.tobytes() and self.mass == other.mass
+                and self.team == other.team and self.gone == other.gone
+                and self.settled == other.settled and self.resting == other.resting)
+
+
+#: Rounds at one instant before a coverage run gives up (a tick takes three).
+MAX_ROUNDS = 50
+
+
 def run_coverage(controller: EqualMassCoverage, initial: np.ndarray, *, comm_range: float,
-                 max_steps: int = 3000) -> CoverageRun:
-    """Move the robots by Eq. 7 until every robot reports itself settled (or max_steps)."""
+                 max_steps: int = 3000, max_speed: float | None = None) -> CoverageRun:
+    """Point robots, each running its own `VirtualCentre`, until every one is settled (or
+    max_steps ticks): the coverage phase alone, as the assemblers run it inside a build."""
     if max_steps < 0:
         raise ConfigError(f"coverage needs max_steps >= 0, got {max_steps}")
     dt = controller.params.dt
-    site = controller.density.site
-    positions = np.array(initial, dtype=float)
-    history_p = [positions.copy()]
-    cells, masses, observations = coverage_round(controller, positions, comm_range)
-    history_m = [masses]
+    speed = controller.params.max_speed if max_speed is None else max_speed
+    robots = [VirtualCentre(i, controller, p, Roster(i, comm_range, speed))
+              for i, p in enumerate(np.array(initial, dtype=float))]
+    news = [CentreNews(i, r.centre.copy(), r.centre.copy(), 0.0, frozenset({i}), frozenset(),
+                       False) for i, r in enumerate(robots)]
+    history_p, history_m = [], []
     settled = False
-    for _ in range(max_steps):
-        commands = [controller.command(obs, cell) for obs, cell in
-                    zip(observations, cells, strict=True)]
-        if all(c.settled for c in commands):
+    for k in range(max_steps + 1):
+        news = _instant(controller, robots, news, k * dt, comm_range)
+        history_p.append(np.array([r.centre for r in robots]))
+        history_m.append(np.array([r.mass for r in robots]))
+        if all(b.resting for b in news):
             settled = True  # every robot says so; whether it is a partition is checked below
             break
-        velocity = np.array([c.velocity for c in commands])
-        positions = site.clip(positions + dt * velocity)
-        cells, masses, observations = coverage_round(controller, positions, comm_range)
-        history_p.append(positions.copy())
-        history_m.append(masses)
     masses_arr = np.array(history_m)
-    reason = _unsettled_reason(masses_arr[-1], comm_range) if settled else \
+    reason = unsettled_reason(masses_arr[-1], comm_range) if settled else \
         f"max_steps: {max_steps} ticks without every robot settled"
     return CoverageRun(np.array(history_p), masses_arr,
                        np.array([cost(m) for m in masses_arr]), reason is None, dt, reason)
 
 
-def _unsettled_reason(masses: np.ndarray, comm_range: float) -> str | None:
+def _instant(controller: EqualMassCoverage, robots: list[VirtualCentre],
+             news: list[CentreNews], t: float, comm_range: float) -> list[CentreNews]:
+    """Synchronous rounds at time t until no broadcast changes."""
+    for _ in range(MAX_ROUNDS):
+        centres = np.array([b.centre for b in news])
+        heard = [[news[j] for j in ids] for ids in within_range(centres, comm_range)]
+        for r, h in zip(robots, heard, strict=True):
+            r.roster.hear(t, r.centre, h)
+        heard = [[b for b in h if b.id in r.roster.team] for r, h in zip(robots, heard,
+                                                                           strict=True)]
+        controller.prefetch([r.observation(h) for r, h in zip(robots, heard, strict=True)])
+        fresh = []
+        for r, h in zip(robots, heard, strict=True):
+            r.update(t, h)
+            fresh.append(CentreNews(r.id, r.centre.copy(), r.centre.copy(), r.mass,
+                                    r.roster.team, r.roster.gone, r.settled, r.resting))
+        if all(a.same_as(b) for a, b in zip(fresh, news, strict=True)):
+            return fresh
+        news = fresh
+    raise InternalError(f"coverage did not come to rest within {MAX_ROUNDS} rounds at "
+                        f"t = {t:.3f} s")
+
+
+def unsettled_reason(masses: np.ndarray, comm_range: float) -> str | None:
     """Why robots that each report themselves settled do not form a partition, or None.
 
     Each robot judges its share from the masses it hears; robots that hear no one each take

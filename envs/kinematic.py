@@ -10,7 +10,6 @@ and executes Commands.
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 from collections.abc import Callable, Iterator
@@ -21,24 +20,36 @@ import numpy as np
 
 from trussim.controllers.assembler import AssemblerAgent
 from trussim.controllers.construction import BuildRules
-from trussim.controllers.coverage import CoverageParams, EqualMassCoverage, cost
+from trussim.controllers.coverage import (
+    CoverageObservation,
+    CoverageParams,
+    EqualMassCoverage,
+    Heard,
+    team_cost,
+)
 from trussim.controllers.deliverer import POLICIES, DelivererAgent
 from trussim.controllers.messages import (
     AssemblerBroadcast,
     AssemblerObservation,
+    AssemblerState,
     Command,
     DelivererObservation,
     Promise,
 )
 from trussim.envs import runner
-from trussim.envs.coverage_run import CoverageRun, initial_deployment, run_coverage
+from trussim.envs.coverage_run import (
+    CoverageRun,
+    FirstCoverage,
+    initial_deployment,
+    unsettled_reason,
+)
 from trussim.envs.ledger import PartLedger
 from trussim.envs.runner import Interrupt
 from trussim.envs.summary import BuildFacts, EventLog, shared_summary
-from trussim.envs.trace import algorithm_row, demand_deviation, trace_arrays
+from trussim.envs.trace import algorithm_row, count_deviation, demand_deviation, trace_arrays
 from trussim.envs.world import GO_ON, Progress, Quantity, Step, Team
 from trussim.errors import ConfigError
-from trussim.models.density import Density, target_density
+from trussim.models.density import Density, same_density, target_density
 from trussim.models.truss import Truss
 
 #: Rounds at one instant before the world declares the robots livelocked.
@@ -154,6 +165,7 @@ class Action(StrEnum):
     HANDOVER = "handover"
     PLACE = "place"
     ACCEPT = "accept"
+    FOLLOW = "follow"
 
 
 class Round(Enum):
@@ -219,7 +231,8 @@ class _Record:
 
     log: EventLog = field(default_factory=lambda: EventLog(9))
     rows: list[dict] = field(default_factory=list)
-    deviations: list[float] = field(default_factory=list)
+    deviations: list[float] = field(default_factory=list)  # in mass units
+    count_deviations: list[float] = field(default_factory=list)  # in parts counted
     initial_deviation: float | None = None
 
 
@@ -227,11 +240,7 @@ class _Record:
 class BuildState:
     """Everything one build changes between `begin` and `finish`."""
 
-    coverage: CoverageRun
-    wall_coverage: float  # s of wall clock the coverage phase took
-    t0: float  # when construction starts: the end of the coverage phase
-    centres: np.ndarray  # the assemblers' virtual centres
-    final_cost: float  # H at the end of the coverage phase
+    first: FirstCoverage  # the team's first coverage (Algorithm 1, line 2), as it goes
     assemblers: list[AssemblerAgent]
     deliverers: list[DelivererAgent]
     bodies: list[_Assembler]
@@ -249,6 +258,11 @@ class BuildState:
     hears_d: np.ndarray | None = None  # [j, i]: deliverer j hears assembler i
     everyone: bool = False  # every robot hears every assembler (the usual case)
     before: list[Enum] = field(default_factory=list)  # every agent's state as the round began
+    tick: int = 0  # coverage ticks so far (a tick is due at tick * dt)
+    silent: dict[int, float] = field(default_factory=dict)  # assembler: from when unheard
+    quiet: frozenset[int] = frozenset()  # assemblers unheard now
+    news: bool = False  # an assembler's broadcast changed this round
+    prefetched: tuple | None = None  # the centres the regions were last prefetched for
 
 
 class KinematicWorld:
@@ -261,13 +275,22 @@ class KinematicWorld:
     health_every = 16
 
     def __init__(self, truss: Truss, config: KinematicConfig, rng: np.random.Generator,
-                 coverage_params: CoverageParams | None = None):
+                 coverage_params: CoverageParams | None = None,
+                 coverage: EqualMassCoverage | None = None):
+        """`coverage`, if given, is another world's coverage brain for the same structure and
+        team size, handed on so that builds of a sweep share its memo of regions (a pure
+        speed-up: the same inputs give the same regions)."""
         self.truss = truss
         self.config = config
         self.rng = rng
         self.density = target_density(truss, config.dim)
         params = coverage_params or CoverageParams(max_speed=config.speed)
-        self.coverage = EqualMassCoverage(self.density, config.assemblers, params)
+        if coverage is not None and not (
+                coverage.params == params and coverage.n_robots == config.assemblers
+                and same_density(coverage.density, self.density)):
+            raise ConfigError("a coverage brain handed to a build must be for the same "
+                              "structure, dimension, team size and parameters")
+        self.coverage = coverage or EqualMassCoverage(self.density, config.assemblers, params)
         self.rules = BuildRules(truss, config.order)
         self.types = truss.part_types
         self.depot = depot_position(self.density)
@@ -285,70 +308,49 @@ class KinematicWorld:
         self.state: BuildState | None = None  # from begin()
 
     # -- the run --------------------------------------------------------------------------
-    def run_coverage(self) -> CoverageRun:
-        """The coverage phase alone (Algorithm 1, line 2), from a copy of this world's
-        Generator: a sweep runs it once for every build that shares the assemblers, the
-        structure, the seed and the communication range, and hands it to `run`."""
-        cfg = self.config
-        rng = copy.deepcopy(self.rng)
-        initial = initial_deployment(self.density.site, self.depot, cfg.assemblers, rng)
-        return run_coverage(self.coverage, initial, comm_range=cfg.comm_range,
-                            max_steps=cfg.coverage_steps)
-
-    def run(self, coverage: CoverageRun | None = None, *, interrupt: Interrupt | None = None,
+    def run(self, *, interrupt: Interrupt | None = None,
             progress: Callable[[Progress], None] | None = None) -> KinematicResult:
-        """The whole build, driven by the runner; `coverage`, if given, must be this world's
-        own coverage phase (from `run_coverage` of a world with the same structure,
-        assemblers, communication range, coverage steps and seed): the build is then the
-        same, only faster."""
-        self.prepare(coverage)
+        """The whole build, driven by the runner."""
+        self.prepare()
         return runner.run(self, interrupt=interrupt, progress=progress)
 
-    def prepare(self, coverage: CoverageRun | None = None) -> None:
-        """Deploy the assemblers and check a coverage phase given: what `begin` starts
-        from (a ConfigError here is bad input, before the run starts)."""
+    def prepare(self) -> None:
+        """Deploy the assemblers: the row `begin` starts from."""
         self._wall0 = time.perf_counter()
-        initial = initial_deployment(self.density.site, self.depot, self.config.assemblers,
-                                     self.rng)
-        if coverage is not None and (coverage.positions[0].shape != initial.shape
-                                     or not np.array_equal(coverage.positions[0], initial)):
-            raise ConfigError("the coverage phase given to this build started from another "
-                              "deployment (another seed, structure or team size)")
-        self._given = (coverage, initial)
+        self._initial = initial_deployment(self.density.site, self.depot,
+                                           self.config.assemblers, self.rng)
+
+    def silence(self, assembler: int, at: float) -> None:
+        """From time `at` (s), no robot hears assembler `assembler` and it does nothing (a
+        robot whose radio and drive have failed): what its neighbours do about it is theirs."""
+        if not 0 <= assembler < self.config.assemblers:
+            raise ConfigError(f"no assembler {assembler}: the team has "
+                              f"{self.config.assemblers} (0-{self.config.assemblers - 1})")
+        self.pending_silence = {**getattr(self, "pending_silence", {}), assembler: float(at)}
 
     def begin(self) -> Step:
-        """The coverage phase (unless `prepare` was given one), then the agents at their
-        virtual centres and the deliverers at the depot. Here, not in `prepare`: once the
-        run has started, an error in the coverage phase ends it with a folder."""
+        """The agents at the deployment row, the deliverers at the depot; the first coverage
+        runs inside the agents, on coverage ticks that are events like any other."""
         cfg = self.config
         na, nd = cfg.assemblers, cfg.deliverers
-        coverage, initial = self._given
-        if coverage is None:
-            coverage = run_coverage(self.coverage, initial, comm_range=cfg.comm_range,
-                                    max_steps=cfg.coverage_steps)
-        wall_coverage = time.perf_counter() - self._wall0
-        centres = coverage.final_positions.copy()
+        initial = self._initial
         seeds = self.rng.spawn(nd)
-        assemblers = [AssemblerAgent(i, self.truss, self.rules, self.coverage, centres[i])
+        assemblers = [AssemblerAgent(i, self.truss, self.rules, self.coverage, initial[i],
+                                     comm_range=cfg.comm_range, max_speed=cfg.speed)
                       for i in range(na)]
         deliverers = [DelivererAgent(j, self.density, self.types, self.depot, cfg.policy,
                                      seeds[j], cfg.max_retries) for j in range(nd)]
-        bodies = [_Assembler(_Mover(centres[i].copy())) for i in range(na)]
+        bodies = [_Assembler(_Mover(initial[i].copy())) for i in range(na)]
         d_movers = [_Mover(self.depot.copy()) for _ in range(nd)]
         self.state = BuildState(
-            coverage=coverage, wall_coverage=wall_coverage, t0=coverage.duration,
-            centres=centres, final_cost=cost(coverage.final_masses),
+            first=FirstCoverage(self.coverage.params.dt),
             assemblers=assemblers, deliverers=deliverers, bodies=bodies, d_movers=d_movers,
             movers=[b.mover for b in bodies] + d_movers, everybody=assemblers + deliverers,
-            # what each assembler announced at the end of coverage: its id and virtual centre
+            # what each assembler announces before its first round: its id and centre
             broadcasts=[a.broadcast(b.mover.position)
                         for a, b in zip(assemblers, bodies, strict=True)],
             a_team=_Team(assemblers, False), d_team=_Team(deliverers, True),
-            t=coverage.duration)
-        if coverage.reason is not None and coverage.reason.startswith("not a partition"):
-            # assemblers that hear no one each claim the whole site and place the same
-            # slots: no build can follow from that
-            return Step(True, coverage.reason)
+            silent=dict(getattr(self, "pending_silence", {})))
         return GO_ON
 
     def agents(self, team: Team) -> list:
@@ -364,18 +366,24 @@ class KinematicWorld:
 
     def command(self, team: Team, commands: list) -> None:
         """The team's decisions of this round; the assemblers' broadcasts are what the
-        deliverers hear next, and their first round sets the balance the build starts
-        from."""
+        deliverers hear next. A silent assembler does nothing and is heard by no one."""
         s = self.state
         if team is Team.DELIVERERS:
             s.d_team.keep(commands)
             return
+        for i in s.quiet:
+            commands[i] = Command(broadcast=s.broadcasts[i])
+            s.a_team.memo[i] = None
         s.a_team.keep(commands)
+        before = s.broadcasts
         s.broadcasts = [c.broadcast for c in s.a_team.commands]
-        rec = s.record
-        if rec.initial_deviation is None:  # the balance the assemblers start from
-            rec.initial_deviation = demand_deviation(s.assemblers)
-            self._record_frame()
+        # the partition's news keeps the instant going (each coverage tick takes three rounds);
+        # the rest is heard at the next event, as a robot on the move is heard from its new
+        # position
+        s.news = any(a.cover_version != b.cover_version
+                     for a, b in zip(before, s.broadcasts, strict=True))
+        if not s.first.positions:  # the deployment, with the masses of its first regions
+            self._record_coverage()
 
     def advance(self) -> Step:
         """The world carries the round's commands out; once a round changes nothing, time
@@ -398,20 +406,23 @@ class KinematicWorld:
         s = self.state
         self._record_frame()
         wall = time.perf_counter() - self._wall0
-        cfg, rec = self.config, s.record
+        cfg, rec, first = self.config, s.record, s.first
+        coverage = first.run(self._partition_reason() if first.done else None)
+        t0 = first.end if first.done else s.t
         facts = BuildFacts(
             "kinematic", self.truss.name, cfg.policy, self.rules.order, cfg.assemblers,
-            cfg.deliverers, round(s.t - s.t0, 9), s.coverage, s.final_cost, self.ledger,
-            len(rec.deviations), np.array([m.travelled for m in s.d_movers]),
-            rec.initial_deviation, max(rec.deviations) if rec.deviations else None)
+            cfg.deliverers, round(s.t - t0, 9), coverage, coverage.final_cost,
+            self.ledger, len(rec.deviations), np.array([m.travelled for m in s.d_movers]),
+            rec.initial_deviation, max(rec.deviations) if rec.deviations else None,
+            float(self.density.weights.mean()), max(rec.count_deviations, default=None))
         summary = shared_summary(facts, reason is None, reason)
-        summary["coverage_settled"] = bool(s.coverage.settled)
-        timing = {"wall_s": wall, "coverage_wall_s": s.wall_coverage,
-                  "construction_wall_s": wall - s.wall_coverage,
+        summary["coverage_settled"] = bool(coverage.settled)
+        timing = {"wall_s": wall, "coverage_wall_s": first.wall,
+                  "construction_wall_s": wall - first.wall,
                   "events": len(rec.log.events)}
-        trace = trace_arrays(rec.rows, s.coverage)
+        trace = trace_arrays(rec.rows, coverage)
         trace["depot"] = self.depot
-        return KinematicResult(summary, rec.log.events, trace, timing, s.coverage,
+        return KinematicResult(summary, rec.log.events, trace, timing, coverage,
                                self.density)
 
     def progress(self) -> Progress:
@@ -419,7 +430,8 @@ class KinematicWorld:
         and livelock rule."""
         s, ledger = self.state, self.ledger
         log = s.record.log
-        return Progress(ledger.placed_count(), ledger.total, s.t - s.t0,
+        t0 = s.first.end if s.first.done else 0.0
+        return Progress(ledger.placed_count(), ledger.total, s.t - t0,
                         log.count(EventKind.PICKUP), log.count(EventKind.RETURN))
 
     def health(self) -> Iterator[Quantity]:
@@ -442,6 +454,10 @@ class KinematicWorld:
         d_pos = np.array([m.position for m in s.d_movers]).reshape(len(s.d_movers), dim)
         s.hears_a = np.linalg.norm(a_pos[:, None, :] - a_pos[None, :, :], axis=2) <= r
         s.hears_d = np.linalg.norm(d_pos[:, None, :] - a_pos[None, :, :], axis=2) <= r
+        if s.quiet:
+            silent = list(s.quiet)
+            s.hears_a[:, silent] = False
+            s.hears_d[:, silent] = False
         s.everyone = bool(s.hears_a.all() and s.hears_d.all())
         s.moved = False
 
@@ -454,6 +470,7 @@ class KinematicWorld:
         s.before = [a.state for a in s.everybody]
         t, everyone, hears = s.t, s.everyone, s.hears_a
         broadcasts, memo, asked = s.broadcasts, s.a_team.memo, s.a_team.asked
+        self._prefetch_regions()
         ids = tuple(map(id, broadcasts))
         out: list[AssemblerObservation | None] = []
         for i, (agent, body) in enumerate(zip(s.assemblers, s.bodies, strict=True)):
@@ -463,9 +480,14 @@ class KinematicWorld:
             else:
                 near = [broadcasts[j] for j in np.flatnonzero(hears[i]) if j != i]
                 near_ids = tuple(map(id, near))
+            if i in s.quiet:
+                out.append(None)
+                continue
             m = body.mover
+            # an assembler still covering is asked at every instant (it knows its ticks)
+            tick = t if broadcasts[i].covering else None
             sig = (m.position.tobytes(), _bytes(m.goal), body.held, body.received_from,
-                   body.placed_slot, near_ids)
+                   body.placed_slot, near_ids, tick)
             if not body.inbox and memo[i] is not None and memo[i][0] == sig:
                 out.append(None)  # same inputs, settled agent: same command
                 continue
@@ -478,6 +500,21 @@ class KinematicWorld:
             body.received_from = body.placed_slot = None
             asked[i] = (sig, agent.state)
         return out
+
+    def _prefetch_regions(self) -> None:
+        """Once the centres have moved, every assembler's region from the centres it hears,
+        in one batch (for speed: each is the cell the robot computes itself, bit for bit,
+        which it then finds in the coverage memo)."""
+        s = self.state
+        centres = tuple(b.centre for b in s.broadcasts)
+        if s.prefetched is not None and all(
+                a is b for a, b in zip(centres, s.prefetched, strict=True)):
+            return
+        s.prefetched = centres
+        obs = [CoverageObservation(i, centres[i], tuple(
+            Heard(int(j), centres[j], 0.0) for j in np.flatnonzero(s.hears_a[i]) if j != i))
+               for i in range(len(centres)) if i not in s.quiet]
+        self.coverage.prefetch(obs)
 
     def _observe_deliverers(self) -> list[DelivererObservation | None]:
         """What each deliverer senses and hears: the assemblers' broadcasts of this round."""
@@ -527,6 +564,7 @@ class KinematicWorld:
         changed |= self._deliverer_actions(d_cmds, a_cmds)
         changed |= self._start_assemblies(a_cmds)
         changed |= s.before != [a.state for a in s.everybody]
+        changed |= s.news
         if self.ledger.all_placed():
             return Round.COMPLETE
         return Round.CHANGED if changed else Round.SETTLED
@@ -567,7 +605,7 @@ class KinematicWorld:
         body.received_from = j
         self._event(EventKind.HANDOVER, robot=f"deliverer{j}", to=f"assembler{i}", part=part,
                     type=part_type)
-        s.record.deviations.append(demand_deviation(s.assemblers))
+        self._record_deviation()
         return True
 
     def _start_assemblies(self, a_cmds: list[Command]) -> bool:
@@ -585,28 +623,95 @@ class KinematicWorld:
 
     # -- time -------------------------------------------------------------------------------
     def _next_event(self) -> Step:
-        """Move every robot on to the next arrival or assembly completion, and finish the
-        assemblies due then; over if nothing can happen any more or time is up."""
+        """Move every robot on to the next arrival, assembly completion, coverage tick or
+        silence, and finish the assemblies due then; over if nothing can happen any more or
+        time is up."""
         s, cfg, ledger = self.state, self.config, self.ledger
+        self._watch_first_coverage()
+        if s.first.done and s.first.end == s.t and (why := self._partition_reason()):
+            return Step(True, why)  # regions that overlap: no build can follow from that
         speed = cfg.speed
-        dt_move = min([m.time_to_goal(speed) for m in s.movers], default=np.inf)
+        # (a robot following its moving centre arrives at no event: it is there by the tick)
+        follow = [c.action == Action.FOLLOW for c in s.a_team.commands]
+        dt_move = min([m.time_to_goal(speed) for k, m in enumerate(s.movers)
+                       if k >= len(follow) or not follow[k]], default=np.inf)
         dt_done = min(b.busy_until for b in s.bodies) - s.t
-        dt = min(dt_move, dt_done)
+        t_tick, t_silence = self._next_tick(), min(
+            [at for i, at in s.silent.items() if i not in s.quiet], default=np.inf)
+        dt = min(dt_move, dt_done, t_tick - s.t, t_silence - s.t)
         if not np.isfinite(dt):
             stock = dict(zip(self.types, ledger.stock(), strict=True))
             return Step(True, f"stalled: no robot can move or finish a part (depot stock "
                               f"{stock}, {ledger.placed_count()} of {ledger.total} placed)")
-        if s.t + dt - s.t0 > cfg.max_time:
+        t0 = s.first.end if s.first.done else 0.0
+        if s.t + dt - t0 > cfg.max_time:
             return Step(True, f"max-time: {cfg.max_time} s of construction reached")
         for m in s.movers:
             m.advance(dt, speed)
         s.moved = True
-        s.t = s.t + dt
+        # (ticks and silences at their exact times: sums of dt would drift off them)
+        s.t = t_tick if dt == t_tick - s.t else (t_silence if dt == t_silence - s.t
+                                                 else s.t + dt)
         for i, body in enumerate(s.bodies):
             if body.busy_until <= s.t + 1e-12:
                 self._place(i, body)
+        self._silence_due()
         self._record_frame()
         return GO_ON
+
+    def _next_tick(self) -> float:
+        """When the next coverage tick falls (inf while no assembler is covering)."""
+        s = self.state
+        dt = self.coverage.params.dt
+        if s.tick * dt <= s.t + 1e-9:  # that tick is this instant's or past
+            s.tick = math.floor(s.t / dt + 1e-9) + 1
+        covering = any(b.covering for i, b in enumerate(s.broadcasts) if i not in s.quiet)
+        return s.tick * dt if covering else np.inf
+
+    def _silence_due(self) -> None:
+        s = self.state
+        for i, at in s.silent.items():
+            if i not in s.quiet and at <= s.t + 1e-12:
+                s.quiet = s.quiet | {i}
+                s.bodies[i].busy_until = math.inf  # a silent robot finishes nothing
+                s.bodies[i].mover.goal = None
+                s.moved = True
+
+    def _watch_first_coverage(self) -> None:
+        """At the end of an instant: a coverage tick's row of the first coverage, or its end
+        (the last assembler has left IDLE)."""
+        s = self.state
+        first = s.first
+        if first.done:
+            return
+        if all(a.state is not AssemblerState.IDLE for a in s.assemblers):
+            first.end = s.t
+            first.wall = time.perf_counter() - self._wall0
+            self._record_coverage()
+            s.record.initial_deviation = demand_deviation(s.assemblers)
+            return
+        dt = self.coverage.params.dt
+        if abs(s.t - round(s.t / dt) * dt) <= 1e-9:
+            self._record_coverage()
+
+    def _record_coverage(self) -> None:
+        s = self.state
+        s.first.record(np.array([a.centre for a in s.assemblers]),
+                       np.array([a.mass for a in s.assemblers]))
+
+    def _partition_reason(self) -> str | None:
+        """Why the first coverage's regions are no partition of Q (robots that hear no one
+        each claim what they see), or None."""
+        s = self.state
+        raw = np.array([a.cover.cell.mass for a in s.assemblers if a.cover.cell is not None])
+        n = len(s.assemblers)
+        return unsettled_reason(raw / self.coverage.unit_mass(n), self.config.comm_range)
+
+    def _record_deviation(self) -> None:
+        """The balance at a hand-over: in mass units, and in parts counted."""
+        s = self.state
+        s.record.deviations.append(demand_deviation(s.assemblers))
+        s.record.count_deviations.append(count_deviation(s.assemblers))
 
     def _place(self, i: int, body: _Assembler) -> None:
         """Assembler i's part goes into the slot it was assembling."""
@@ -629,8 +734,12 @@ class KinematicWorld:
         s = self.state
         n, dim = len(s.movers), self.config.dim
         positions = np.array([m.position for m in s.movers]).reshape(n, dim)
+        live = [a for i, a in enumerate(s.assemblers) if i not in s.quiet]
+        H = team_cost([a.cover.cell.mass for a in live if a.cover.cell is not None],
+                      self.coverage.unit_mass(1), len(live))
         s.record.rows.append(algorithm_row(s.t, positions, s.assemblers, s.deliverers,
-                                           s.centres, s.final_cost, self.ledger))
+                                           np.array([a.centre for a in s.assemblers]), H,
+                                           self.ledger))
 
 
 def _bytes(a: np.ndarray | None) -> bytes | None:

@@ -44,16 +44,20 @@ class BuildFacts:
     ledger: PartLedger
     deliveries: int
     travel: np.ndarray  # metres driven by each deliverer
-    initial_deviation: float | None
-    max_deviation: float | None  # None: no hand-over, the initial deviation stands
+    initial_deviation: float | None  # max_i |D_i - mean D| in mass units, at the start
+    max_deviation: float | None  # ... its largest at a hand-over (None: no hand-over)
+    mean_part_weight: float  # a part's mean weight in phi_t: mass units per part
+    max_count_deviation: float | None  # the same balance in parts counted, at hand-overs
 
 
 def shared_summary(facts: BuildFacts, completed: bool, reason: str | None) -> dict:
     """summary.json's keys common to both worlds (a run that did not complete always has a
-    reason)."""
+    reason). The demand balance is in mass units (D_i, Sec. II-B), in parts as the
+    Theorems count them (mass over the mean part weight), and in parts counted."""
     f = facts
-    masses = f.coverage.final_masses
+    masses = f.coverage.final_masses if f.coverage.masses.size else np.full(1, np.nan)
     initial = float(f.initial_deviation or 0.0)
+    worst = float(initial if f.max_deviation is None else f.max_deviation)
     return {
         "completed": completed,
         **({} if completed else {"reason": reason or "unfinished"}),
@@ -74,5 +78,8 @@ def shared_summary(facts: BuildFacts, completed: bool, reason: str | None) -> di
         "deliveries": f.deliveries,
         "mean_delivery_travel": float(np.mean(f.travel)),
         "initial_demand_deviation": initial,
-        "max_demand_deviation": float(initial if f.max_deviation is None else f.max_deviation),
+        "max_demand_deviation": worst,
+        "mean_part_weight": f.mean_part_weight,
+        "max_demand_deviation_parts": worst / f.mean_part_weight,
+        "max_demand_deviation_part_counts": float(f.max_count_deviation or 0.0),
     }

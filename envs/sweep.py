@@ -1,9 +1,10 @@
 """Parameter sweeps of kinematic builds, such as the paper's Fig. 4 (Sec. III-B).
 
-Builds that differ only in the deliverers and the assembly time share their coverage phase
-(the same assemblers start from the same deployment and settle the same way), so a sweep runs
-it once per (assemblers, seed) and hands it to every build of that group; the groups run in
-parallel worker processes. Each build is exactly the build `trussim build` would make.
+Builds that differ only in the deliverers and the assembly time share their coverage brain
+(one per (assemblers, seed) group): its memo of regions and commands, whose inputs repeat
+from build to build while the same assemblers start from the same deployment and settle the
+same way; the groups run in parallel worker processes. A memo returns what the computation
+would, bit for bit: each build is exactly the build `trussim build` would make.
 """
 
 from __future__ import annotations
@@ -44,17 +45,16 @@ def fig4_grid() -> list[tuple[int, int, float]]:
 
 
 def _group(job: tuple[Truss, int, int, tuple[tuple[int, float], ...]]) -> list[SweepPoint]:
-    """Every build of one (assemblers, seed) group, from one coverage phase."""
+    """Every build of one (assemblers, seed) group, with one coverage brain."""
     truss, assemblers, seed, rest = job
     coverage = None
     out = []
     for deliverers, assembly_time in rest:
         config = KinematicConfig(assemblers=assemblers, deliverers=deliverers,
                                  assembly_time=assembly_time)
-        world = KinematicWorld(truss, config, np.random.default_rng(seed))
-        if coverage is None:
-            coverage = world.run_coverage()
-        s = world.run(coverage).summary
+        world = KinematicWorld(truss, config, np.random.default_rng(seed), coverage=coverage)
+        coverage = world.coverage
+        s = world.run().summary
         out.append(SweepPoint(assemblers, deliverers, assembly_time, seed, s["completed"],
                               s["construction_time"], s["mean_delivery_travel"]))
     return out

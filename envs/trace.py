@@ -12,16 +12,29 @@ from trussim.envs.npzfile import write_npz
 from trussim.errors import ConfigError
 
 
+def _told(agent):
+    """What an assembler last broadcast (one that has not spoken yet says it now)."""
+    return agent.told if agent.told is not None else agent.broadcast(agent.centre)
+
+
 def demand_deviation(assemblers) -> float:
-    """max_i |D_i - mean D| over the assemblers, all part types together, in parts."""
-    totals = np.array([sum(a.demand()) for a in assemblers], dtype=float)
+    """max_i |D_i - mean D| over the assemblers, all part types together, in mass units."""
+    totals = np.array([_told(a).total_demand for a in assemblers], dtype=float)
     return float(np.abs(totals - totals.mean()).max())
+
+
+def count_deviation(assemblers) -> float:
+    """max_i |parts still wanted by i - mean| over the assemblers, in parts counted."""
+    counts = np.array([sum(_told(a).demand_parts) for a in assemblers], dtype=float)
+    return float(np.abs(counts - counts.mean()).max())
 
 
 def algorithm_row(t: float, positions: np.ndarray, assemblers, deliverers,
                   centres: np.ndarray, H: float, ledger: PartLedger) -> dict:
     """One trace.npz frame: robots (assemblers first), states, masses, demand, parts."""
-    demand = np.array([a.demand() for a in assemblers], dtype=int)
+    told = [_told(a) for a in assemblers]
+    demand = np.array([b.demand for b in told], dtype=float)
+    parts = np.array([b.demand_parts for b in told], dtype=int)
     return {
         "t": t,
         "positions": positions,
@@ -30,6 +43,7 @@ def algorithm_row(t: float, positions: np.ndarray, assemblers, deliverers,
         "masses": np.array([a.mass for a in assemblers]),
         "demand": demand.sum(axis=1),
         "demand_by_type": demand,
+        "demand_parts": parts.sum(axis=1),
         "H": H,
         "centres": centres,
         "part_status": ledger.status.copy(),

@@ -178,3 +178,11 @@ def density_sources(truss, dim: int) -> tuple[np.ndarray, np.ndarray]:
         else:
             weights.append(truss.link_types[slot.part_type].weight)
     return np.asarray(centres, dtype=float), np.asarray(weights, dtype=float)
+
+
+def same_density(a: Density, b: Density) -> bool:
+    """The same function over the same site (two builds of one structure make equal ones)."""
+    return (a.sigma == b.sigma and a.floor == b.floor
+            and np.array_equal(a.centres, b.centres) and np.array_equal(a.weights, b.weights)
+            and np.array_equal(a.site.lower, b.site.lower)
+            and np.array_equal(a.site.upper, b.site.upper))

@@ -23,6 +23,7 @@ class Goal(Enum):
     SLOT = "slot"  # an assembler's place to stand for a slot
     RESTAND = "restand"  # ... another place, after one did not work
     HOLD = "hold"  # an assembler waiting where it is
+    CENTRE = "centre"  # an assembler following its virtual centre (the first coverage)
     DEPOT = "depot"  # a deliverer's waiting place at the depot
     POINT = "point"  # a deliverer's sampled target t
     MEET = "meet"  # a deliverer's place beside an assembler

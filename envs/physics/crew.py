@@ -17,7 +17,7 @@ from trussim.envs.physics.orders import Orders
 from trussim.envs.physics.placement import Placement, Placing
 from trussim.envs.physics.structure import Structure
 from trussim.envs.states import StateRecorder
-from trussim.envs.trace import demand_deviation
+from trussim.envs.trace import count_deviation, demand_deviation
 
 if TYPE_CHECKING:
     from trussim.envs.physics.world import PhysicsWorld
@@ -65,6 +65,7 @@ class Crew:
             if isinstance(p, Grasp):
                 if self.handover.step(body, p, arm, w.d_bodies[p.deliverer]):
                     w.deviations.append(demand_deviation(w.assembler_agents))
+                    w.count_deviations.append(count_deviation(w.assembler_agents))
             elif isinstance(p, Placement):
                 fault = self.placing.step(body, p, arm,
                                           lambda skip, b=body, s=p.slot: self.orders.stand(

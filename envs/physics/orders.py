@@ -106,8 +106,22 @@ class Orders:
                         lambda: self.stand(body, slot, skip))
         elif c.action == "place" and held is not None and body.nav.done(base):
             self.placing.begin(body, held, int(c.target), self.nav.senses.t)
+        elif c.action == "follow":
+            # the first coverage: after its virtual centre, to the nearest place outside the
+            # structure's keep-out (keyed to a 0.25 m cell: the centre moves every tick);
+            # where it arrives it waits
+            g = np.asarray(c.goal, dtype=float)[:2]
+            self.nav.go(body, (Goal.CENTRE, tuple(np.round(g * 4.0))),
+                        lambda: self._wait_at(body, g), tol=self.params.navigation.point_tol)
         elif c.goal is None:
             self.nav.go(body, (Goal.HOLD, body.hold_rev), body.hold)
+
+    def _wait_at(self, body: AssemblerBody, centre: np.ndarray) -> np.ndarray:
+        """Where an assembler following its centre goes, and waits once there (any yaw)."""
+        pose = np.array([*self.clear_spot(body.k, self.outside(centre)), math.nan])
+        body.hold = pose.copy()
+        body.hold_rev += 1
+        return pose
 
     def deliverer(self, body: DelivererBody, c: Command, assembler_commands: list[Command]
                   ) -> None:

@@ -25,6 +25,11 @@ class ControlParams:
         """Physics steps per control tick."""
         return round(self.dt / TIMESTEP)
 
+    @property
+    def decide_period(self) -> float:
+        """s between the agents' decisions."""
+        return self.dt * self.decide_every
+
 
 @dataclass(frozen=True)
 class SensingParams:

@@ -61,7 +61,7 @@ class BuildEnd:
         positions = np.array([[data.qpos[a[0]], data.qpos[a[1]]]
                               for a in (r.base_qpos_adr for r in w.scene.robot_indices)])
         return algorithm_row(float(data.time), positions, w.assembler_agents,
-                             w.deliverer_agents, w.centres, w.H, w.ledger)
+                             w.deliverer_agents, w.centres, w.cost_now, w.ledger)
 
     def record(self, tick: int) -> None:
         """Every record_every ticks: a trace row, a states frame, the parts' top speed."""
@@ -150,11 +150,13 @@ class BuildEnd:
         now = float(report.time)
         completed = reason is None and w.ledger.all_placed()
         errors = w.crew.placing.tally.errors
+        coverage = w.coverage_run
         facts = BuildFacts(
             "physics", w.truss.name, cfg.policy, w.rules.order, cfg.assemblers,
             cfg.deliverers, round((self.finished_at if self.finished_at else now), 6),
-            w.coverage_run, w.H, w.ledger, len(w.deviations), w.travel, w.initial_deviation,
-            max(w.deviations) if w.deviations else None)
+            coverage, coverage.final_cost, w.ledger, len(w.deviations), w.travel,
+            w.initial_deviation, max(w.deviations) if w.deviations else None,
+            float(w.density.weights.mean()), max(w.count_deviations, default=None))
         tally = w.crew.placing.tally
         return {
             **shared_summary(facts, completed, reason),

@@ -19,13 +19,18 @@ import numpy as np
 
 from trussim.controllers.assembler import AssemblerAgent
 from trussim.controllers.construction import BuildRules
-from trussim.controllers.coverage import CoverageParams, EqualMassCoverage, cost
+from trussim.controllers.coverage import CoverageParams, EqualMassCoverage, team_cost
 from trussim.controllers.deliverer import DelivererAgent
 from trussim.controllers.ik import Footprint
-from trussim.controllers.messages import AssemblerObservation, Command, DelivererObservation
+from trussim.controllers.messages import (
+    AssemblerObservation,
+    AssemblerState,
+    Command,
+    DelivererObservation,
+)
 from trussim.controllers.navigation import Box
 from trussim.envs import runner
-from trussim.envs.coverage_run import initial_deployment, run_coverage
+from trussim.envs.coverage_run import CoverageRun, FirstCoverage, unsettled_reason
 from trussim.envs.ledger import PartLedger
 from trussim.envs.physics.arm import Arm
 from trussim.envs.physics.bodies import AssemblerBody, DelivererBody, Goal, Stuck
@@ -43,7 +48,7 @@ from trussim.envs.welds import WeldPool
 from trussim.envs.world import GO_ON, Progress, Quantity, Step, Team
 from trussim.errors import ConfigError
 from trussim.models.density import target_density
-from trussim.models.robots import BASE_RADIUS
+from trussim.models.robots import ASSEMBLER, BASE_RADIUS
 from trussim.models.scene import build_scene
 from trussim.models.truss import Truss
 
@@ -68,7 +73,9 @@ class PhysicsWorld:
         self.rng = rng
         self.on_progress = progress  # fraction placed, 0..1, now and then
         self.density = target_density(truss, 2)
-        self.coverage = EqualMassCoverage(self.density, config.assemblers, CoverageParams())
+        # one coverage tick per decision (Eq. 7 is held for a decision period)
+        self.coverage = EqualMassCoverage(self.density, config.assemblers, CoverageParams(
+            dt=self.params.control.decide_period))
         self.rules = BuildRules(truss, "connected")
         self.types = truss.part_types
         self.scene = build_scene(truss, config.assemblers, config.deliverers)
@@ -113,18 +120,18 @@ class PhysicsWorld:
         self.wall0 = time.perf_counter()
         cfg = self.config
         na, nd = cfg.assemblers, cfg.deliverers
-        start = initial_deployment(self.density.site, np.array([self.depot.point[0],
-                                   self.density.site.lower[1]]), na, self.rng)
-        self.coverage_run = run_coverage(self.coverage, start, comm_range=cfg.comm_range,
-                                         max_steps=cfg.coverage_steps)
-        self.centres = self.coverage_run.final_positions.copy()
+        sc = self.scene
         seeds = self.rng.spawn(nd)
-        self.assembler_agents = [AssemblerAgent(i, self.truss, self.rules, self.coverage,
-                                                self.centres[i]) for i in range(na)]
+        # each virtual centre starts where its robot stands; the bases follow their centres
+        # through the first coverage (no partition is worked out beforehand)
+        self.assembler_agents = [
+            AssemblerAgent(i, self.truss, self.rules, self.coverage, self._base(r)[:2],
+                           comm_range=cfg.comm_range, max_speed=ASSEMBLER.max_base_speed)
+            for i, r in enumerate(sc.assemblers)]
+        self.first = FirstCoverage(self.params.control.decide_period)
         self.deliverer_agents = [DelivererAgent(j, self.density, self.types, self.depot.point,
                                                 cfg.policy, seeds[j], cfg.max_retries)
                                  for j in range(nd)]
-        sc = self.scene
         self.a_bodies = [AssemblerBody(r, i, self._base(r), Stuck(0.0, self._base(r)[:2]),
                                        weld=r.weld_id) for i, r in enumerate(sc.assemblers)]
         self.d_bodies = [DelivererBody(r, na + j, self._base(r), Stuck(0.0, self._base(r)[:2]),
@@ -141,18 +148,56 @@ class PhysicsWorld:
         self.d_cmds: list[Command] = []
         self.a_cmds_last: list[Command] = []
         self.d_cmds_last: list[Command] = []
-        self.deviations: list[float] = []
+        self.deviations: list[float] = []  # D_i balance at each hand-over, mass units
+        self.count_deviations: list[float] = []  # ... in parts counted
         self.initial_deviation: float | None = None
-        self.H = cost(self.coverage_run.final_masses)
         self.travel = np.zeros(nd)  # metres driven by each deliverer
         self.last_xy = np.array([self._base(r)[:2] for r in sc.deliverers])
         self.base_adr = np.array([r.base_qpos_adr[:3] for r in sc.robot_indices])
         self.fault: str | None = None
+        self.partition_end = GO_ON
         self.end = BuildEnd(self)
         self._owners = owners(self.model, sc, self.parts.slot_keys)
-        reason = self.coverage_run.reason
-        if reason is not None and reason.startswith("not a partition"):
-            return Step(True, reason)
+        return GO_ON
+
+    # -- the partition, as the world sees it ---------------------------------------------
+    @property
+    def centres(self) -> np.ndarray:
+        """The assemblers' virtual centres now."""
+        return np.array([a.centre for a in self.assembler_agents])
+
+    @property
+    def cost_now(self) -> float:
+        """The team's cost (Eq. 4) with the masses of its regions now."""
+        cells = [a.cover.cell.mass for a in self.assembler_agents if a.cover.cell is not None]
+        return team_cost(cells, self.coverage.unit_mass(1), len(self.assembler_agents))
+
+    @property
+    def coverage_run(self) -> CoverageRun:
+        """The first coverage, as far as it has gone."""
+        return self.first.run(self._partition_reason() if self.first.done else None)
+
+    def _partition_reason(self) -> str | None:
+        raw = np.array([a.cover.cell.mass for a in self.assembler_agents
+                        if a.cover.cell is not None])
+        n = len(self.assembler_agents)
+        return unsettled_reason(raw / self.coverage.unit_mass(n), self.config.comm_range)
+
+    def _watch_first_coverage(self) -> Step:
+        """On a decision tick: a row of the first coverage, or its end (every assembler has
+        left IDLE): the balance the build starts from, and whether the regions partition Q."""
+        first = self.first
+        if first.done:
+            return GO_ON
+        agents = self.assembler_agents
+        first.record(self.centres, np.array([a.mass for a in agents]))
+        if all(a.state is not AssemblerState.IDLE for a in agents):
+            first.end = self.senses.t
+            first.wall = time.perf_counter() - self.wall0
+            self.initial_deviation = demand_deviation(agents)
+            reason = self._partition_reason()
+            if reason is not None:
+                return Step(True, reason)
         return GO_ON
 
     def _base(self, robot) -> np.ndarray:
@@ -226,8 +271,8 @@ class PhysicsWorld:
         self.a_cmds = self.a_cmds_last if not self.decide else list(cmds)
         for i, c in enumerate(self.a_cmds):
             self.broadcasts[i] = c.broadcast
-        if self.initial_deviation is None:
-            self.initial_deviation = demand_deviation(self.assembler_agents)
+        if self.decide:
+            self.partition_end = self._watch_first_coverage()
 
     def _observe_deliverers(self) -> list[DelivererObservation | None]:
         if not self.decide:
@@ -264,6 +309,8 @@ class PhysicsWorld:
         self.crew.last_good = (self.data.qpos.copy(), float(self.data.time))
         mujoco.mj_step(self.model, self.data, nstep=self.params.control.substeps)
         self.tick += 1
+        if self.partition_end.over:
+            return self.partition_end
         return self.end.check(self.tick)
 
     def restanding(self, body) -> bool:

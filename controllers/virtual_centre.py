@@ -1,0 +1,159 @@
+"""An assembling robot's virtual centre: equal-mass partitioning as a background process.
+
+Algorithm 2 keeps the coverage controller running in every assembling robot for the whole
+build, around a virtual centre p_i (the robot itself goes where its work is): its region V_i
+is the Voronoi cell of p_i among the centres it hears. Each round the robot recomputes V_i and
+its mass from what it hears; on a coverage tick (every `CoverageParams.dt`) it moves p_i by
+Eq. 7, unless it is settled and nothing it hears has changed since it last decided ("the
+robots end it when the cost function settles down", Sec. IV-A).
+
+The team size that normalises the masses is learnt by messages (`Roster`), never read from a
+world: a robot knows the members it hears and those its neighbours report, less those
+reported failed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from trussim.controllers.coverage import (
+    CoverageObservation,
+    EqualMassCoverage,
+    Heard,
+)
+from trussim.controllers.voronoi import Cell
+
+#: A coverage tick is due this close to its time (ticks fall on sums of dt).
+TICK_SLACK = 1e-9
+
+
+class Announcement(Protocol):
+    """What a centre needs from a neighbour's broadcast."""
+
+    id: int
+    centre: np.ndarray
+    position: np.ndarray
+    mass: float
+    team: frozenset[int]
+    gone: frozenset[int]
+    settled: bool
+
+
+@dataclass
+class Roster:
+    """Who is on the team, as one robot has heard it: itself, the robots it hears and the
+    members they report, less the members reported failed (`gone`, which spreads the same
+    way). A robot reports a neighbour failed when it stops hearing it although the neighbour
+    was last heard too deep inside its range to have driven out of it since (the paper's
+    "a robot can detect failure of its neighbor")."""
+
+    own: int
+    comm_range: float
+    max_speed: float
+    team: frozenset[int] = frozenset()
+    gone: frozenset[int] = frozenset()
+    #: when it last heard, whom, and where it was itself then
+    _last: tuple = (0.0, (), np.zeros(2))
+
+    def __post_init__(self) -> None:
+        self.team = frozenset({self.own})
+
+    @property
+    def size(self) -> int:
+        return len(self.team)
+
+    def hear(self, time: float, position: np.ndarray, heard: Sequence[Announcement]) -> None:
+        here = tuple(b.id for b in heard)
+        last_time, last_heard, last_position = self._last
+        if here != tuple(b.id for b in last_heard):  # someone fell silent or came in range
+            self._detect(time, here, last_time, last_heard, last_position)
+        self._last = (time, heard, position)
+        gone, team = self.gone, self.team
+        for b in heard:
+            if b.gone is not gone and not b.gone <= gone:
+                gone = gone | b.gone
+            if b.team is not team and (b.id not in team or not b.team <= team):
+                team = team | b.team | {b.id}
+        if gone is not self.gone:
+            self.gone = gone - {self.own}
+        self.team = team - self.gone if self.gone & team else team
+
+    def _detect(self, time: float, here: tuple[int, ...], last_time: float,
+                last_heard: Sequence[Announcement], last_position: np.ndarray) -> None:
+        """Robots no longer heard that could not have driven out of range since."""
+        for b in last_heard:
+            if b.id in here:
+                continue
+            d = math.hypot(float(b.position[0] - last_position[0]),
+                           float(b.position[1] - last_position[1]))
+            if d + self.max_speed * (time - last_time) < self.comm_range:
+                self.gone = self.gone | {b.id}
+
+
+class VirtualCentre:
+    """One robot's partition: its virtual centre, region and mass, kept live by Eq. 7.
+
+    `settled` is its own settling rule at its last decision (what it tells its neighbours);
+    it rests, deciding nothing, once it was settled, every robot it heard said so too, and
+    nothing it hears has changed since. Until then it moves on every tick, as the whole team
+    does while anyone is unsettled, only here "anyone" is anyone it hears."""
+
+    def __init__(self, robot_id: int, controller: EqualMassCoverage, centre: np.ndarray,
+                 roster: Roster):
+        self.id = robot_id
+        self.controller = controller
+        self.site = controller.density.site
+        self.dt = controller.params.dt
+        self.centre = np.array(centre, dtype=float)
+        self.roster = roster
+        self.cell: Cell | None = None
+        self.mass = 0.0  # normalised by the team size it knows
+        self.settled = False  # its settling rule, at its last decision
+        self._all_settled = False  # ... and every robot it heard then said so
+        self.next_tick = -np.inf
+        self._decided: tuple | None = None  # the inputs of its last decision
+        self._inputs: tuple | None = None  # the inputs it has now
+        self.moves = 0
+
+    @property
+    def resting(self) -> bool:
+        """Nothing to do on the next tick unless what it hears changes."""
+        return self._all_settled and self._inputs == self._decided
+
+    def observation(self, heard: Sequence[Announcement]) -> CoverageObservation:
+        """What its region and command are computed from (the same for a batch prefetch)."""
+        return CoverageObservation(self.id, self.centre, tuple(
+            Heard(b.id, b.centre, b.mass) for b in heard if b.id in self.roster.team),
+            self.roster.size)
+
+    def update(self, time: float, heard: Sequence[Announcement]) -> bool:
+        """Region and mass from what it hears; on a due coverage tick, Eq. 7 unless it rests.
+        True if the centre moved.
+
+        It decides only when what it hears is what it heard the round before: the masses its
+        neighbours broadcast then belong to the centres they broadcast (each tick takes three
+        rounds: a move, the new regions' masses, and a quiet round)."""
+        obs = self.observation(heard)
+        self.cell = self.controller.region(obs)
+        self.mass = self.controller.mass(self.cell, obs.team_size)
+        flags = tuple(b.settled for b in heard)
+        inputs = (obs.command_key, flags)
+        quiet = inputs == self._inputs
+        self._inputs = inputs
+        if not quiet or time + TICK_SLACK < self.next_tick or self.resting:
+            return False
+        command = self.controller.command(obs, self.cell)
+        self._decided = inputs
+        self.settled = command.settled
+        self._all_settled = command.settled and all(flags)
+        self.next_tick = time + self.dt
+        if self._all_settled:
+            return False
+        self.centre = self.site.clip(self.centre + self.dt * command.velocity)
+        self.moves += 1
+        return True
