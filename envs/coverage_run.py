@@ -43,6 +43,7 @@ class CoverageRun:
     settled: bool
     dt: float
     reason: str | None = None  # why it did not settle (None when it did)
+    end: float | None = None  # when it ended, if not after `steps` ticks of dt
 
     @property
     def steps(self) -> int:
@@ -50,7 +51,7 @@ class CoverageRun:
 
     @property
     def duration(self) -> float:
-        return self.steps * self.dt
+        return self.steps * self.dt if self.end is None else self.end
 
     @property
     def final_positions(self) -> np.ndarray:
@@ -89,7 +90,8 @@ class FirstCoverage:
         masses = np.array(self.masses)
         return CoverageRun(np.array(self.positions), masses,
                            np.array([cost(m) for m in masses]), self.done and reason is None,
-                           self.dt, reason if self.done else "the first coverage did not end")
+                           self.dt, reason if self.done else "the first coverage did not end",
+                           self.end)
 
 
 def within_range(positions: np.ndarray, comm_range: float) -> list[np.ndarray]:

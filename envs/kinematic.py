@@ -384,6 +384,7 @@ class KinematicWorld:
                      for a, b in zip(before, s.broadcasts, strict=True))
         if not s.first.positions:  # the deployment, with the masses of its first regions
             self._record_coverage()
+            self._record_frame()
 
     def advance(self) -> Step:
         """The world carries the round's commands out; once a round changes nothing, time

@@ -66,9 +66,11 @@ def write_trace(arrays: dict[str, np.ndarray], path) -> None:
 
 
 KEYS = ("t", "positions", "states", "centres", "part_status", "slot_placed", "demand",
-        "masses", "depot", "coverage_positions", "coverage_masses", "coverage_cost")
-"""What readers use (a trace may hold more: ``H``, ``demand_by_type``)."""
-PER_FRAME = ("positions", "states", "centres", "part_status", "slot_placed", "demand", "masses")
+        "masses", "H", "demand_parts", "depot", "coverage_positions", "coverage_masses",
+        "coverage_cost")
+"""What readers use (a trace may hold more: ``demand_by_type``)."""
+PER_FRAME = ("positions", "states", "centres", "part_status", "slot_placed", "demand", "masses",
+             "H", "demand_parts")
 
 
 def read_trace(path) -> dict[str, np.ndarray]:

@@ -1,10 +1,12 @@
 """Time plots of one run folder (kinematic or physics): :func:`plot_run`.
 
-* ``masses.png``: each assembler's normalised region mass during the coverage phase, with the
-  equal share (1 with the masses normalised as in Eq. 5: the target of equal-mass coverage);
-* ``demand.png``: each assembler's demanding mass (unplaced, unpromised parts of its region)
-  over construction, like the paper's Fig. 2;
-* ``cost.png``: the coverage cost H per coverage tick;
+* ``masses.png``: each assembler's normalised region mass over the whole build (the
+  partition is live: Algorithm 2), with the equal share (1 with the masses normalised as in
+  Eq. 5: the target of equal-mass coverage) and the end of the first coverage;
+* ``demand.png``: each assembler's demanding mass D_i (Sec. II-B, mass units) over the build,
+  like the paper's Fig. 2;
+* ``cost.png``: the coverage cost H of the team over the build (the paper's Fig. 6);
+* ``centres.png``: the virtual centres' x and y over the build;
 * ``parts_placed.png``: parts placed over time.
 
 The first three need ``trace.npz`` (a kinematic run, or a physics run that writes one); parts
@@ -25,7 +27,7 @@ from trussim.errors import ConfigError
 from trussim.render.figures import robot_colour, save_figure
 from trussim.render.runs import PLACED, Run, open_run
 
-PLOTS = ("masses.png", "demand.png", "cost.png", "parts_placed.png")
+PLOTS = ("masses.png", "demand.png", "cost.png", "centres.png", "parts_placed.png")
 
 
 @dataclass
@@ -52,43 +54,51 @@ def _finish(fig: Figure, ax, path: Path, legend: bool = True) -> Path:
     return save_figure(fig, path)
 
 
-def _coverage_times(run: Run, n: int) -> tuple[np.ndarray, str]:
-    steps = int(run.summary.get("coverage_steps") or 0)
-    duration = float(run.summary.get("coverage_time") or 0.0)
-    if steps > 0 and duration > 0:
-        return np.arange(n) * (duration / steps), "coverage time [s]"
-    return np.arange(n, dtype=float), "coverage tick"
+def _first_coverage_end(run: Run, ax) -> None:
+    end = run.summary.get("coverage_time")
+    if end:
+        ax.axvline(float(end), color="#888888", ls=":", lw=1.0, label="first coverage ends")
 
 
 def _masses(run: Run, trace: dict, path: Path) -> Path:
-    m = np.asarray(trace["coverage_masses"], dtype=float)
-    t, xlabel = _coverage_times(run, len(m))
-    fig, ax = _figure(f"{run.name}: region masses during coverage", "normalised mass M_i",
-                      xlabel)
+    m = np.asarray(trace["masses"], dtype=float)
+    t = np.asarray(trace["t"], dtype=float)
+    fig, ax = _figure(f"{run.name}: region masses", "normalised mass M_i")
     for i in range(m.shape[1]):
-        ax.plot(t, m[:, i], color=robot_colour(i), lw=1.4, label=f"assembler {i}")
-    share = float(m.sum(axis=1).mean() / m.shape[1])  # masses are normalised: share = 1
-    ax.axhline(share, color="#444444", ls="--", lw=1.0, label=f"equal share ({share:.3g})")
+        ax.step(t, m[:, i], where="post", color=robot_colour(i), lw=1.2,
+                label=f"assembler {i}")
+    ax.axhline(1.0, color="#444444", ls="--", lw=1.0, label="equal share (1)")
+    _first_coverage_end(run, ax)
     return _finish(fig, ax, path)
 
 
 def _demand(run: Run, trace: dict, path: Path) -> Path:
     d = np.asarray(trace["demand"], dtype=float)
     t = np.asarray(trace["t"], dtype=float)
-    fig, ax = _figure(f"{run.name}: demanding mass per assembler", "demand D_i [parts]")
+    fig, ax = _figure(f"{run.name}: demanding mass per assembler", "demand D_i [mass units]")
     for i in range(d.shape[1]):
         ax.step(t, d[:, i], where="post", color=robot_colour(i), lw=1.2, label=f"assembler {i}")
     return _finish(fig, ax, path)
 
 
 def _cost(run: Run, trace: dict, path: Path) -> Path:
-    h = np.asarray(trace["coverage_cost"], dtype=float)
-    t, xlabel = _coverage_times(run, len(h))
-    fig, ax = _figure(f"{run.name}: coverage cost H", "H", xlabel)
-    ax.plot(t, h, color="#1f3b73", lw=1.5)
-    if np.all(h > 0) and h.max() / h.min() > 50:
-        ax.set_yscale("log")
-    return _finish(fig, ax, path, legend=False)
+    h = np.asarray(trace["H"], dtype=float)
+    t = np.asarray(trace["t"], dtype=float)
+    fig, ax = _figure(f"{run.name}: coverage cost H of the team", "H")
+    ax.step(t, h, where="post", color="#1f3b73", lw=1.5, label="H")
+    _first_coverage_end(run, ax)
+    return _finish(fig, ax, path)
+
+
+def _centres(run: Run, trace: dict, path: Path) -> Path:
+    c = np.asarray(trace["centres"], dtype=float)
+    t = np.asarray(trace["t"], dtype=float)
+    fig, ax = _figure(f"{run.name}: virtual centres", "position [m]")
+    for i in range(c.shape[1]):
+        ax.plot(t, c[:, i, 0], color=robot_colour(i), lw=1.2, label=f"assembler {i} x")
+        ax.plot(t, c[:, i, 1], color=robot_colour(i), lw=1.2, ls="--", label=f"{i} y")
+    _first_coverage_end(run, ax)
+    return _finish(fig, ax, path)
 
 
 def _placed(run: Run, t: np.ndarray, placed: np.ndarray, path: Path) -> Path:
@@ -123,9 +133,10 @@ def plot_run(run_dir: str | os.PathLike, out_dir: str | os.PathLike) -> PlotResu
     placed = _placed_series(run, trace)  # reads states.npz of a physics run: checked first
     out.mkdir(parents=True, exist_ok=True)
     result = PlotResult()
-    jobs = (("masses.png", ("coverage_masses",), _masses),
+    jobs = (("masses.png", ("masses", "t"), _masses),
             ("demand.png", ("demand", "t"), _demand),
-            ("cost.png", ("coverage_cost",), _cost))
+            ("cost.png", ("H", "t"), _cost),
+            ("centres.png", ("centres", "t"), _centres))
     for name, keys, draw in jobs:
         missing = [k for k in keys if trace is None or k not in trace]
         if missing:

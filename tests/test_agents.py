@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy.special import ndtr
 
 from trussim.controllers.assembler import AssemblerAgent
 from trussim.controllers.construction import BuildRules, slot_owners
@@ -184,13 +185,27 @@ def test_assembler_cycle_and_demand(truss):
                                     placed, inbox, ())
 
     c = a.step(obs([4.0, 3.0]))
-    assert a.state is AssemblerState.WAITING and c.action == "accept"
+    # its first round: it has its region's mass, but has not decided yet (nothing heard
+    # before to compare with): still covering, following its centre
+    assert a.state is AssemblerState.IDLE and c.action == "follow" and c.broadcast.covering
+    c = a.step(obs([4.0, 3.0]))
+    assert a.state is AssemblerState.WAITING and c.action == "accept"  # alone: settled
+    assert not c.broadcast.covering and a.roster.size == 1
     assert len(a.region) == len(truss.slots)  # alone: the whole structure is its region
     assert c.broadcast.can_accept == ("connector",)  # only grounded connectors go first
-    assert sum(c.broadcast.demand) == len(truss.slots)
+    # D_i: every slot's Gaussian mass inside Q (all of Q is its region), the floor left out
+    inside = np.prod([ndtr((density.site.upper[d] - density.centres[:, d]) / density.sigma)
+                      - ndtr((density.site.lower[d] - density.centres[:, d]) / density.sigma)
+                      for d in range(2)], axis=0)
+    assert sum(c.broadcast.demand) == pytest.approx(float(density.weights @ inside), rel=1e-9)
+    assert sum(c.broadcast.demand_parts) == len(truss.slots)
+    before = c.broadcast.demand
     c = a.step(obs([4.0, 3.0], inbox=(Promise(7, "connector"),)))
-    assert c.broadcast.demand[0] == c.broadcast.demand[0]  # promised parts leave D_i
-    assert sum(c.broadcast.demand) == len(truss.slots) - 1
+    # a promised connector leaves D_i with the connectors' mean weight (their mean degree)
+    degrees = [truss.degree[sl.nodes[0]] for sl in truss.slots if len(sl.nodes) == 1]
+    assert before[0] - c.broadcast.demand[0] == pytest.approx(np.mean(degrees), rel=1e-12)
+    assert c.broadcast.demand[1:] == before[1:]
+    assert sum(c.broadcast.demand_parts) == len(truss.slots) - 1
     c = a.step(obs([4.0, 3.0], held="connector", frm=7))
     assert a.state is AssemblerState.MOVING_ASSEMBLY
     slot = a.task
@@ -200,5 +215,8 @@ def test_assembler_cycle_and_demand(truss):
     assert a.state is AssemblerState.ASSEMBLING and c.action == "place" and c.target == slot
     c = a.step(obs(goal, goal, placed=slot))
     assert a.state is AssemblerState.WAITING and slot in a.own_placed
-    assert sum(c.broadcast.demand) == len(truss.slots) - 1
+    assert sum(c.broadcast.demand_parts) == len(truss.slots) - 1
+    # the placed slot's mass has left D_i (nothing is promised or held any more)
+    assert before[0] - c.broadcast.demand[0] == pytest.approx(
+        density.weights[slot] * inside[slot], rel=1e-9)
     assert "side" in c.broadcast.can_accept or "diagonal" in c.broadcast.can_accept

@@ -99,16 +99,17 @@ def test_plots_follow_the_data(kinematic_run, tmp_path):
 def test_physics_folder_with_a_bare_trace_plots_parts_placed(tmp_path):
     result = plot_run(physics_like(tmp_path / "run"), tmp_path / "out")
     assert [p.name for p in result.written] == ["parts_placed.png"]
-    assert set(result.skipped) == {"masses.png", "demand.png", "cost.png"}
+    assert set(result.skipped) == {"masses.png", "demand.png", "cost.png", "centres.png"}
     assert all("trace.npz lacks" in why for why in result.skipped.values())
     looks_drawn(result.written[0])
 
 
 def test_physics_folder_with_trace_plots_everything(tmp_path):
     rng = np.random.default_rng(0)
-    trace = {"demand": rng.integers(0, 5, (30, 2)),
-             "coverage_masses": np.abs(rng.normal(1, 0.2, (15, 2))),
-             "coverage_cost": np.linspace(1, 0.01, 15)}
+    trace = {"demand": rng.normal(5, 1, (30, 2)),
+             "masses": np.abs(rng.normal(1, 0.2, (30, 2))),
+             "H": np.linspace(1, 0.01, 30),
+             "centres": rng.uniform(0, 4, (30, 2, 2))}
     result = plot_run(physics_like(tmp_path / "run", trace), tmp_path / "out")
     assert sorted(p.name for p in result.written) == sorted(PLOTS)
 

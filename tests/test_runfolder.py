@@ -135,8 +135,10 @@ def test_trace_keys_and_shapes(run_a, truss):
     assert trace["centres"].shape == (T, NA, 2)
     assert trace["part_status"].shape == (T, nslots)
     assert np.all(np.diff(trace["t"]) >= 0)
-    assert trace["t"][0] == pytest.approx(summary["coverage_time"])
-    assert trace["t"][-1] - trace["t"][0] == pytest.approx(summary["construction_time"])
+    # the first frame is the deployment; construction starts when the first coverage ends
+    assert trace["t"][0] == 0.0
+    assert trace["t"][-1] == pytest.approx(summary["coverage_time"]
+                                           + summary["construction_time"])
     for key in TRACE_KEYS:
         assert np.all(np.isfinite(trace[key])), key
 

@@ -31,17 +31,22 @@ def test_sweep_builds_are_the_single_builds():
     assert run_sweep("a-bridge", seeds=(0, 3), grid=GRID, workers=2) == points
 
 
-def test_coverage_from_another_deployment_is_refused():
+def test_coverage_brain_of_another_build_is_refused():
     import numpy as np
 
     from trussim.envs.kinematic import KinematicConfig, KinematicWorld
     from trussim.models.truss import load_structure
 
     truss = load_structure("a-bridge")
-    other = KinematicWorld(truss, KinematicConfig(assemblers=2), np.random.default_rng(1))
-    world = KinematicWorld(truss, KinematicConfig(assemblers=2), np.random.default_rng(0))
-    with pytest.raises(ConfigError, match="another deployment"):
-        world.run(other.run_coverage())
+    other = KinematicWorld(truss, KinematicConfig(assemblers=3), np.random.default_rng(1))
+    with pytest.raises(ConfigError, match="same structure, dimension, team size"):
+        KinematicWorld(truss, KinematicConfig(assemblers=2), np.random.default_rng(0),
+                       coverage=other.coverage)
+    m = KinematicWorld(load_structure("m-bridge"), KinematicConfig(assemblers=3),
+                       np.random.default_rng(0))
+    with pytest.raises(ConfigError, match="same structure"):
+        KinematicWorld(truss, KinematicConfig(assemblers=3), np.random.default_rng(0),
+                       coverage=m.coverage)
 
 
 @pytest.mark.parametrize("kw, match", [({"workers": 0}, "worker"), ({"seeds": ()}, "seed"),
