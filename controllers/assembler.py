@@ -69,6 +69,8 @@ class AssemblerAgent:
         self._heard_versions: tuple[int, ...] = ()
         self._heard_covers: tuple[int, ...] = ()
         self._heard: tuple[AssemblerBroadcast, ...] = ()
+        self._memory: dict[int, AssemblerBroadcast] = {}  # team member: its last broadcast
+        self._out_of_range: tuple[AssemblerBroadcast, ...] = ()  # ... of those not heard now
         self._broadcast_key: tuple | None = None
         self._broadcast_where: bytes | None = None
         self._broadcast: AssemblerBroadcast | None = None
@@ -267,10 +269,15 @@ class AssemblerAgent:
             self._heard_ids, self._heard_versions, self._heard_covers = ids, versions, covers
             if news:
                 self.roster.hear(obs.time, obs.position, raw)
+            else:
+                self.roster.still_hears(obs.time, obs.position, raw)
             team = self.roster.team
             self._heard = tuple([b for b in raw if b.id in team])
             self._learn_placed(self._heard)
             self.claimed = frozenset([b.task for b in self._heard if b.task is not None])
+            self._remember(self._heard)
+        else:
+            self.roster.still_hears(obs.time, obs.position, raw)
         heard = self._heard
         if obs.received_from is not None:
             self.promised.pop(obs.received_from, None)
@@ -284,13 +291,30 @@ class AssemblerAgent:
         cover = self.cover
         if news or cover.cell is None or (obs.time + TICK_SLACK >= cover.next_tick
                                           and not cover.resting):
-            cover.update(obs.time, heard)
+            cover.update(obs.time, heard, self._out_of_range)
             news = True
         # (its region is its work: not before the first coverage has placed it)
         idle = self.state is AssemblerState.IDLE
         if not idle and (news or self._region_key is None or self._region_key[1] != self.task):
-            self._update_region(heard)
-        return heard
+            self._update_region(self._partners())
+        return self._partners()
+
+    def _remember(self, heard: tuple[AssemblerBroadcast, ...]) -> None:
+        """The last word of every team member heard so far: a neighbour that has driven out
+        of range still bounds its region where its centre was last heard (its region does
+        not grow into the neighbour's; a failed one leaves the team, and the memory)."""
+        team = self.roster.team
+        memory = self._memory
+        for b in heard:
+            memory[b.id] = b
+        for j in [j for j in memory if j not in team]:
+            del memory[j]
+        here = {b.id for b in heard}
+        self._out_of_range = tuple(memory[j] for j in sorted(memory) if j not in here)
+
+    def _partners(self) -> tuple[AssemblerBroadcast, ...]:
+        """Whom its partition is worked out with: those it hears, and those it remembers."""
+        return self._heard + self._out_of_range if self._out_of_range else self._heard
 
     def step(self, obs: AssemblerObservation) -> Command:
         heard = self._listen(obs)

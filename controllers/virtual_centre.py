@@ -50,7 +50,9 @@ class Roster:
     members they report, less the members reported failed (`gone`, which spreads the same
     way). A robot reports a neighbour failed when it stops hearing it although the neighbour
     was last heard too deep inside its range to have driven out of it since (the paper's
-    "a robot can detect failure of its neighbor")."""
+    "a robot can detect failure of its neighbor"). A member wrongly reported failed would
+    lose its region to its neighbours for good, so the test errs the other way: a robot that
+    falls silent at the edge of the range is not missed until some robot near it notices."""
 
     own: int
     comm_range: float
@@ -83,6 +85,11 @@ class Roster:
             self.gone = gone - {self.own}
         self.team = team - self.gone if self.gone & team else team
 
+    def still_hears(self, time: float, position: np.ndarray,
+                    heard: Sequence[Announcement]) -> None:
+        """The same robots heard again (nothing new in what they say): when and where."""
+        self._last = (time, heard, position)
+
     def _detect(self, time: float, here: tuple[int, ...], last_time: float,
                 last_heard: Sequence[Announcement], last_position: np.ndarray) -> None:
         """Robots no longer heard that could not have driven out of range since."""
@@ -91,7 +98,8 @@ class Roster:
                 continue
             d = math.hypot(float(b.position[0] - last_position[0]),
                            float(b.position[1] - last_position[1]))
-            if d + self.max_speed * (time - last_time) < self.comm_range:
+            # (both robots may have driven apart at their top speed since)
+            if d + 2.0 * self.max_speed * (time - last_time) < self.comm_range:
                 self.gone = self.gone | {b.id}
 
 
@@ -131,17 +139,19 @@ class VirtualCentre:
             Heard(b.id, b.centre, b.mass) for b in heard if b.id in self.roster.team),
             self.roster.size)
 
-    def update(self, time: float, heard: Sequence[Announcement]) -> bool:
-        """Region and mass from what it hears; on a due coverage tick, Eq. 7 unless it rests.
-        True if the centre moved.
+    def update(self, time: float, heard: Sequence[Announcement],
+               remembered: Sequence[Announcement] = ()) -> bool:
+        """Region and mass from what it hears (and the last word of members out of range,
+        `remembered`); on a due coverage tick, Eq. 7 unless it rests. True if the centre
+        moved.
 
         It decides only when what it hears is what it heard the round before: the masses its
         neighbours broadcast then belong to the centres they broadcast (each tick takes three
         rounds: a move, the new regions' masses, and a quiet round)."""
-        obs = self.observation(heard)
+        obs = self.observation((*heard, *remembered) if remembered else heard)
         self.cell = self.controller.region(obs)
         self.mass = self.controller.mass(self.cell, obs.team_size)
-        flags = tuple(b.settled for b in heard)
+        flags = tuple(b.settled for b in heard)  # (of those it hears now)
         inputs = (obs.command_key, flags)
         quiet = inputs == self._inputs
         self._inputs = inputs

@@ -306,6 +306,7 @@ class KinematicWorld:
         self.livelock_time = max(1000.0, 100.0 * (2.0 * diagonal / config.speed
                                                   + config.assembly_time))
         self.state: BuildState | None = None  # from begin()
+        self._silences: dict[int, float] = {}  # assembler: from when (`silence`)
 
     # -- the run --------------------------------------------------------------------------
     def run(self, *, interrupt: Interrupt | None = None,
@@ -326,7 +327,7 @@ class KinematicWorld:
         if not 0 <= assembler < self.config.assemblers:
             raise ConfigError(f"no assembler {assembler}: the team has "
                               f"{self.config.assemblers} (0-{self.config.assemblers - 1})")
-        self.pending_silence = {**getattr(self, "pending_silence", {}), assembler: float(at)}
+        self._silences[assembler] = float(at)
 
     def begin(self) -> Step:
         """The agents at the deployment row, the deliverers at the depot; the first coverage
@@ -350,7 +351,7 @@ class KinematicWorld:
             broadcasts=[a.broadcast(b.mover.position)
                         for a, b in zip(assemblers, bodies, strict=True)],
             a_team=_Team(assemblers, False), d_team=_Team(deliverers, True),
-            silent=dict(getattr(self, "pending_silence", {})))
+            silent=dict(self._silences))
         return GO_ON
 
     def agents(self, team: Team) -> list:

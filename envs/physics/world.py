@@ -103,6 +103,8 @@ class PhysicsWorld:
         #: assemblers' working band around the structure
         self.lane = fp.inflated(nav.deliverer_lane)
         self.tick = 0
+        self.silent: dict[int, float] = {}  # assembler: from when no one hears it
+        self.quiet: frozenset[int] = frozenset()
 
     # -- the build -------------------------------------------------------------------------
     def run(self, *, interrupt: Interrupt | None = None,
@@ -169,8 +171,9 @@ class PhysicsWorld:
     @property
     def cost_now(self) -> float:
         """The team's cost (Eq. 4) with the masses of its regions now."""
-        cells = [a.cover.cell.mass for a in self.assembler_agents if a.cover.cell is not None]
-        return team_cost(cells, self.coverage.unit_mass(1), len(self.assembler_agents))
+        live = [a for i, a in enumerate(self.assembler_agents) if i not in self.quiet]
+        cells = [a.cover.cell.mass for a in live if a.cover.cell is not None]
+        return team_cost(cells, self.coverage.unit_mass(1), len(live))
 
     @property
     def coverage_run(self) -> CoverageRun:
@@ -243,6 +246,11 @@ class PhysicsWorld:
         r = self.config.comm_range
         self.hears_a = np.linalg.norm(self.a_xy[:, None] - self.a_xy[None], axis=2) <= r
         self.hears_d = np.linalg.norm(self.d_xy[:, None] - self.a_xy[None], axis=2) <= r
+        quiet = [i for i, at in self.silent.items() if at <= self.senses.t]
+        if quiet:
+            self.hears_a[:, quiet] = False
+            self.hears_d[:, quiet] = False
+        self.quiet = frozenset(quiet)
 
     def _observe_assemblers(self) -> list[AssemblerObservation | None]:
         self._sense()
@@ -251,6 +259,9 @@ class PhysicsWorld:
         out: list[AssemblerObservation | None] = []
         t = self.senses.t
         for i, body in enumerate(self.a_bodies):
+            if i in self.quiet:
+                out.append(None)
+                continue
             near = [self.broadcasts[j] for j in np.flatnonzero(self.hears_a[i]) if j != i]
             # arrived at the place to stand for this very goal: until the world has pointed
             # the base there (not while a grasp still retracts), the pose it holds is an
@@ -268,6 +279,9 @@ class PhysicsWorld:
         return out
 
     def _command_assemblers(self, cmds: list[Command | None]) -> None:
+        if self.decide:  # a silent assembler asks for nothing: its skills finish and hold
+            cmds = [Command(broadcast=self.broadcasts[i]) if c is None else c
+                    for i, c in enumerate(cmds)]
         self.a_cmds = self.a_cmds_last if not self.decide else list(cmds)
         for i, c in enumerate(self.a_cmds):
             self.broadcasts[i] = c.broadcast
@@ -335,6 +349,14 @@ class PhysicsWorld:
         for body in self.bodies:
             if body.goal is not None:
                 yield Quantity("goal", (body.name,), np.asarray(body.goal, dtype=float))
+
+    def silence(self, assembler: int, at: float) -> None:
+        """From time `at` (s), no robot hears assembler `assembler` and its agent is no longer
+        asked (its radio has failed): what its skills were doing they finish, then it holds."""
+        if not 0 <= assembler < self.config.assemblers:
+            raise ConfigError(f"no assembler {assembler}: the team has "
+                              f"{self.config.assemblers} (0-{self.config.assemblers - 1})")
+        self.silent[assembler] = float(at)
 
     def fail_robot(self, robot: str) -> None:
         raise ConfigError(f"cannot fail {robot}: robot failures are not simulated yet")

@@ -1,0 +1,197 @@
+"""The live partition (Algorithm 2): coverage inside every assembler for the whole build, the
+demanding mass D_i, the team learnt by messages, and decisions that need no world."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from trussim.controllers.assembler import AssemblerAgent
+from trussim.controllers.coverage import EqualMassCoverage
+from trussim.controllers.deliverer import DelivererAgent
+from trussim.controllers.virtual_centre import Roster
+from trussim.controllers.voronoi import (
+    polygon_gaussian_mass,
+    polygon_gaussian_masses,
+    team_cells,
+)
+from trussim.envs.coverage_run import initial_deployment, run_coverage
+from trussim.envs.kinematic import KinematicConfig, KinematicWorld, depot_position
+from trussim.models.density import Density, Site, target_density
+from trussim.models.truss import load_structure
+
+
+@pytest.fixture(scope="module")
+def truss():
+    return load_structure("a-bridge")
+
+
+def test_gaussian_masses_of_a_region_against_numerical_integration():
+    rng = np.random.default_rng(3)
+    site = Site(np.array([0.0, 0.0]), np.array([3.0, 2.0]))
+    density = Density(rng.uniform(0.3, 2.7, (9, 2)), rng.uniform(0.5, 2.0, 9), 0.35, 0.05,
+                      site)
+    positions = np.array([[0.7, 0.6], [2.1, 0.5], [1.4, 1.6]])
+    cells = team_cells(density, positions, [np.array([1, 2]), np.array([0, 2]),
+                                            np.array([0, 1])])
+    poly = cells[0].polygon
+    per = cells[0].gaussian_mass
+    assert per.sum() == pytest.approx(polygon_gaussian_mass(poly, density.centres,
+                                                            density.weights, density.sigma),
+                                      rel=1e-12)
+    # midpoint rule on a fine grid, Gaussian by Gaussian, inside robot 0's region
+    h = 0.004
+    x, y = np.meshgrid(np.arange(h / 2, 3.0, h), np.arange(h / 2, 2.0, h))
+    q = np.column_stack([x.ravel(), y.ravel()])
+    d = ((q[:, None, :] - positions[None]) ** 2).sum(axis=2)
+    mine = q[d.argmin(axis=1) == 0]
+    r2 = ((mine[:, None, :] - density.centres[None]) ** 2).sum(axis=2)
+    numeric = (np.exp(-0.5 * r2 / density.sigma**2) / (2 * np.pi * density.sigma**2)
+               ).sum(axis=0) * h * h * density.weights
+    assert per == pytest.approx(numeric, rel=2e-3, abs=1e-6)
+    # the regions partition Q: per Gaussian, their masses add up to its mass inside Q
+    total = sum(c.gaussian_mass for c in cells)
+    inside = polygon_gaussian_masses(np.array([[0, 0], [3, 0], [3, 2], [0, 2]], float),
+                                     density.centres, density.weights, density.sigma)
+    assert total == pytest.approx(inside, rel=1e-9)
+
+
+class Said:
+    def __init__(self, i, position, team=frozenset(), gone=frozenset()):
+        self.id, self.position, self.centre = i, np.asarray(position, float), None
+        self.mass, self.settled = 1.0, True
+        self.team, self.gone = frozenset(team), frozenset(gone)
+
+
+def test_roster_learns_the_team_by_messages_and_a_silent_neighbour_leaves_it():
+    me = np.zeros(2)
+    r = Roster(0, comm_range=5.0, max_speed=1.0)
+    assert r.size == 1
+    r.hear(0.0, me, [Said(1, [1.0, 0.0], {1, 2, 3}), Said(4, [4.85, 0.0], {4})])
+    assert r.team == {0, 1, 2, 3, 4}  # 2 and 3 it knows of from robot 1 alone
+    # 0.1 s later neither is heard: robot 1, 1 m away, and it cannot have driven 4 m apart in
+    # 0.1 s; robot 4 may just have left the range
+    r.hear(0.1, me, [])
+    assert r.gone == {1} and r.team == {0, 2, 3, 4}
+    # what a neighbour knows failed spreads the same way
+    r.hear(0.2, me, [Said(2, [2.0, 0.0], {2, 3}, gone={3})])
+    assert r.team == {0, 2, 4} and r.gone == {1, 3}
+    # nor does it take back a member it knows failed, nor itself
+    r.hear(0.3, me, [Said(2, [2.0, 0.0], {0, 1, 2, 3}, gone={0})])
+    assert r.team == {0, 2, 4} and 0 not in r.gone
+
+
+def test_first_coverage_of_a_build_is_the_coverage_alone(truss):
+    """The assemblers' own coverage inside a build settles exactly where the same robots
+    settle running coverage alone: one brain in both."""
+    cfg = KinematicConfig(assemblers=6, deliverers=6)
+    world = KinematicWorld(truss, cfg, np.random.default_rng(2))
+    result = world.run()
+    density = target_density(truss)
+    start = initial_deployment(density.site, depot_position(density), 6,
+                               np.random.default_rng(2))
+    alone = run_coverage(EqualMassCoverage(density, 6, world.coverage.params), start,
+                         comm_range=cfg.comm_range, max_speed=cfg.speed)
+    assert alone.settled
+    assert np.array_equal(result.coverage.positions[0], start)
+    assert np.array_equal(result.coverage.final_positions, alone.final_positions)
+    assert result.summary["coverage_time"] == pytest.approx(alone.duration, abs=0.11)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_short_hearing_places_every_slot_once(truss, seed):
+    """With a 3 m range the regions a robot sees change as robots come and go: what it has
+    heard placed it remembers, and no slot is placed twice."""
+    cfg = KinematicConfig(assemblers=6, deliverers=6, comm_range=3.0)
+    result = KinematicWorld(truss, cfg, np.random.default_rng(seed)).run()
+    assert result.summary["completed"], result.summary.get("reason")
+    placed = [e["slot"] for e in result.events if e["event"] == "placed"]
+    assert len(placed) == len(set(placed)) == len(truss.slots)
+
+
+def test_partition_rebalances_when_a_robot_falls_silent(truss):
+    cfg = KinematicConfig(assemblers=6, deliverers=6, max_time=400.0)
+    world = KinematicWorld(truss, cfg, np.random.default_rng(0))
+    world.silence(2, at=120.0)
+    result = world.run()
+    tr = result.trace
+    t, masses, H = tr["t"], tr["masses"], tr["H"]
+    live = [0, 1, 3, 4, 5]
+    before = (t > 100.0) & (t < 120.0)
+    assert np.abs(masses[before] - 1.0).max() < 0.05 and H[before].max() < 0.01
+    # its neighbours take its region at once (H, of the five, jumps: the paper's Fig. 6) ...
+    assert H[(t >= 120.0) & (t < 121.0)].max() > 0.05
+    after = t > 180.0  # ... and within a minute the five share Q equally again
+    assert after.any()
+    assert np.abs(masses[after][:, live] - 1.0).max() < 0.05 and H[after].max() < 0.01
+    agents = world.state.assemblers
+    assert all(agents[i].roster.team == set(live) for i in live)
+    raw = [agents[i].cover.cell.mass for i in live]
+    assert sum(raw) == pytest.approx(world.density.total_mass, rel=1e-6)
+    with pytest.raises(Exception, match="no assembler 6"):
+        world.silence(6, at=1.0)
+
+
+def _commands_equal(a, b) -> bool:
+    same = (a.action == b.action and a.target == b.target and a.messages == b.messages
+            and (a.goal is None) == (b.goal is None))
+    if a.goal is not None and b.goal is not None:
+        same = same and np.array_equal(a.goal, b.goal)
+    if a.broadcast is not None or b.broadcast is not None:
+        x, y = a.broadcast, b.broadcast
+        same = same and x.demand == y.demand and x.state is y.state and np.array_equal(
+            x.centre, y.centre) and x.mass == y.mass and x.team == y.team
+    return same
+
+
+def record_decisions(world, rounds: int, every: int = 1):
+    """(agent before its step, observation, command) of every decision at `rounds` rounds,
+    one in `every`, of a real build, from its first round."""
+    from trussim.envs import runner
+
+    seen = []
+    now = {"round": 0}
+    original = {cls: cls.step for cls in (AssemblerAgent, DelivererAgent)}
+
+    def recording(step_of):
+        def step(self, obs):
+            if now["round"] % every:
+                return step_of(self, obs)
+            before = copy.deepcopy(self)
+            command = step_of(self, obs)
+            seen.append((before, copy.deepcopy(obs), copy.deepcopy(command)))
+            return command
+        return step
+
+    for cls, step_of in original.items():
+        cls.step = recording(step_of)
+    try:
+        step = world.begin()
+        while not step.over and now["round"] < rounds * every:
+            step = runner._round(world)
+            now["round"] += 1
+    finally:
+        for cls, step_of in original.items():
+            cls.step = step_of
+    return seen
+
+
+def replays(seen) -> None:
+    kinds = {type(a).__name__ for a, _, _ in seen}
+    assert kinds == {"AssemblerAgent", "DelivererAgent"}
+    for agent, obs, command in seen:
+        again = copy.deepcopy(agent).step(obs)
+        assert _commands_equal(again, command), (type(agent).__name__, agent.id, obs.time)
+
+
+def test_decisions_replay_without_the_world(truss):
+    """Observations recorded at 100 rounds of a real build (one in three, from its start
+    through the first coverage into construction), replayed into deep copies of the agents
+    once the world is gone, give the same commands: nothing else went into them."""
+    world = KinematicWorld(truss, KinematicConfig(assemblers=4, deliverers=4, comm_range=6.0),
+                           np.random.default_rng(1))
+    world.prepare()
+    seen = record_decisions(world, rounds=100, every=3)
+    assert any(c.action == "handover" for _, _, c in seen)  # construction has begun
+    del world
+    replays(seen)
