@@ -230,13 +230,6 @@ def cost(masses: np.ndarray) -> float:
     return float(1.0 - np.prod(masses))
 
 
-def team_cost(raw_masses, total_mass: float, team_size: int) -> float:
-    """H of the team as it is now: each raw mass over an equal share of `team_size`."""
-    if team_size < 1 or len(raw_masses) == 0:
-        return float("nan")
-    return cost(np.asarray(raw_masses, dtype=float) * team_size / total_mass)
-
-
 def relative_spread(masses: np.ndarray) -> float:
     m = np.asarray(masses, dtype=float)
     return float((m.max() - m.min()) / m.mean())

@@ -177,6 +177,7 @@ def run_coverage(controller: EqualMassCoverage, initial: np.ndarray, *, comm_ran
     speed = controller.params.max_speed if max_speed is None else max_speed
     robots = [VirtualCentre(i, controller, p, Roster(i, comm_range, speed))
               for i, p in enumerate(np.array(initial, dtype=float))]
+    n = len(robots)
     news = [CentreNews(i, r.centre.copy(), r.centre.copy(), 0.0, frozenset({i}), frozenset(),
                        False) for i, r in enumerate(robots)]
     history_p, history_m = [], []
@@ -184,7 +185,8 @@ def run_coverage(controller: EqualMassCoverage, initial: np.ndarray, *, comm_ran
     for k in range(max_steps + 1):
         news = _instant(controller, robots, news, k * dt, comm_range)
         history_p.append(np.array([r.centre for r in robots]))
-        history_m.append(np.array([r.mass for r in robots]))
+        # (over the team's true size: a robot that hears no one takes its share to be Q)
+        history_m.append(np.array([r.cell.mass for r in robots]) / controller.unit_mass(n))
         if all(b.resting for b in news):
             settled = True  # every robot says so; whether it is a partition is checked below
             break

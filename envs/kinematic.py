@@ -25,7 +25,7 @@ from trussim.controllers.coverage import (
     CoverageParams,
     EqualMassCoverage,
     Heard,
-    team_cost,
+    cost,
 )
 from trussim.controllers.deliverer import POLICIES, DelivererAgent
 from trussim.controllers.messages import (
@@ -46,7 +46,13 @@ from trussim.envs.coverage_run import (
 from trussim.envs.ledger import PartLedger
 from trussim.envs.runner import Interrupt
 from trussim.envs.summary import BuildFacts, EventLog, shared_summary
-from trussim.envs.trace import algorithm_row, count_deviation, demand_deviation, trace_arrays
+from trussim.envs.trace import (
+    algorithm_row,
+    count_deviation,
+    demand_deviation,
+    team_masses,
+    trace_arrays,
+)
 from trussim.envs.world import GO_ON, Progress, Quantity, Step, Team
 from trussim.errors import ConfigError
 from trussim.models.density import Density, same_density, target_density
@@ -699,15 +705,14 @@ class KinematicWorld:
     def _record_coverage(self) -> None:
         s = self.state
         s.first.record(np.array([a.centre for a in s.assemblers]),
-                       np.array([a.mass for a in s.assemblers]))
+                       team_masses(s.assemblers, self.coverage.unit_mass(1)))
 
     def _partition_reason(self) -> str | None:
         """Why the first coverage's regions are no partition of Q (robots that hear no one
         each claim what they see), or None."""
         s = self.state
-        raw = np.array([a.cover.cell.mass for a in s.assemblers if a.cover.cell is not None])
-        n = len(s.assemblers)
-        return unsettled_reason(raw / self.coverage.unit_mass(n), self.config.comm_range)
+        return unsettled_reason(team_masses(s.assemblers, self.coverage.unit_mass(1)),
+                                self.config.comm_range)
 
     def _record_deviation(self) -> None:
         """The balance at a hand-over: in mass units, and in parts counted."""
@@ -736,12 +741,11 @@ class KinematicWorld:
         s = self.state
         n, dim = len(s.movers), self.config.dim
         positions = np.array([m.position for m in s.movers]).reshape(n, dim)
-        live = [a for i, a in enumerate(s.assemblers) if i not in s.quiet]
-        H = team_cost([a.cover.cell.mass for a in live if a.cover.cell is not None],
-                      self.coverage.unit_mass(1), len(live))
+        masses = team_masses(s.assemblers, self.coverage.unit_mass(1), s.quiet)
+        H = cost(np.delete(masses, list(s.quiet)))
         s.record.rows.append(algorithm_row(s.t, positions, s.assemblers, s.deliverers,
-                                           np.array([a.centre for a in s.assemblers]), H,
-                                           self.ledger))
+                                           np.array([a.centre for a in s.assemblers]),
+                                           masses, H, self.ledger))
 
 
 def _bytes(a: np.ndarray | None) -> bytes | None:

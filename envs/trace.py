@@ -29,8 +29,18 @@ def count_deviation(assemblers) -> float:
     return float(np.abs(counts - counts.mean()).max())
 
 
+def team_masses(assemblers, total_mass: float, quiet=frozenset()) -> np.ndarray:
+    """Each region's mass over an equal share of the team as it is now, the silent left out
+    (the world's view: each robot's own `mass` is over the team it knows)."""
+    n = len(assemblers) - len(quiet)
+    raw = np.array([a.cover.cell.mass if a.cover.cell is not None else 0.0
+                    for a in assemblers])
+    return raw * n / total_mass
+
+
 def algorithm_row(t: float, positions: np.ndarray, assemblers, deliverers,
-                  centres: np.ndarray, H: float, ledger: PartLedger) -> dict:
+                  centres: np.ndarray, masses: np.ndarray, H: float, ledger: PartLedger
+                  ) -> dict:
     """One trace.npz frame: robots (assemblers first), states, masses, demand, parts."""
     told = [_told(a) for a in assemblers]
     demand = np.array([b.demand for b in told], dtype=float)
@@ -40,7 +50,7 @@ def algorithm_row(t: float, positions: np.ndarray, assemblers, deliverers,
         "positions": positions,
         "states": np.array([ASSEMBLER_CODES[a.state] for a in assemblers]
                            + [DELIVERER_CODES[x.state] for x in deliverers]),
-        "masses": np.array([a.mass for a in assemblers]),
+        "masses": masses,
         "demand": demand.sum(axis=1),
         "demand_by_type": demand,
         "demand_parts": parts.sum(axis=1),

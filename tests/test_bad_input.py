@@ -361,7 +361,8 @@ def test_moving_a_structure_within_range_keeps_its_result():
     """A triangle 500 m away builds as at the origin, up to rounding (1e-8 measured)."""
     at_origin = trussim.build(parse_structure(triangle(0.0)), assemblers=2, deliverers=2)
     moved = trussim.build(parse_structure(triangle(500.0)), assemblers=2, deliverers=2)
-    assert moved == pytest.approx(at_origin, rel=1e-6)  # the same up to rounding at 500 m
+    # the same up to rounding at 500 m (H and the spread are themselves rounding-sized)
+    assert moved == pytest.approx(at_origin, rel=1e-6, abs=1e-9)
 
 
 # -- nothing before the error line ------------------------------------------------------------

@@ -2,6 +2,7 @@
 demanding mass D_i, the team learnt by messages, and decisions that need no world."""
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -193,5 +194,44 @@ def test_decisions_replay_without_the_world(truss):
     world.prepare()
     seen = record_decisions(world, rounds=100, every=3)
     assert any(c.action == "handover" for _, _, c in seen)  # construction has begun
+    del world
+    replays(seen)
+
+
+# -- the physics world ---------------------------------------------------------------------
+PORTAL = Path(__file__).resolve().parent / "data" / "portal.toml"
+
+
+def physics_world(max_time: float, assemblers: int = 2, deliverers: int = 2):
+    from trussim.envs.physics import PhysicsConfig, PhysicsWorld
+
+    config = PhysicsConfig(assemblers=assemblers, deliverers=deliverers, max_time=max_time)
+    return PhysicsWorld(load_structure(PORTAL), config, np.random.default_rng(0))
+
+
+def test_physics_bases_follow_their_centres_and_rebalance_when_one_falls_silent():
+    world = physics_world(max_time=90.0, assemblers=3)
+    world.silence(0, at=45.0)  # the robot at one end: the other two must move
+    result = world.run()
+    tr = result.trace
+    t, masses, H, centres = tr["t"], tr["masses"], tr["H"], tr["centres"]
+    end = result.summary["coverage_time"]
+    assert 0.0 < end < 30.0  # the first coverage ran in the robots, in physics time
+    # the centres moved from where the robots stood, and the bases went after them
+    assert np.linalg.norm(centres[-1] - centres[0], axis=1).max() > 0.1
+    before = (t > end) & (t < 45.0)
+    assert np.abs(masses[before] - 1.0).max() < 0.05 and H[before].max() < 0.01
+    # its neighbours take its region, and then share Q equally between the two of them
+    assert H[(t >= 45.0) & (t < 46.0)].max() > 0.05
+    after = t > 75.0
+    assert after.any() and np.abs(masses[after][:, [1, 2]] - 1.0).max() < 0.05
+    assert H[after].max() < 0.01
+    assert all(world.assembler_agents[i].roster.team == {1, 2} for i in (1, 2))
+
+
+def test_physics_decisions_replay_without_the_world():
+    world = physics_world(max_time=60.0)
+    seen = record_decisions(world, rounds=500)  # 100 decisions of each robot (10 Hz)
+    assert len(seen) == 100 * 4
     del world
     replays(seen)

@@ -60,8 +60,9 @@ class BuildEnd:
         w = self.world
         positions = np.array([[data.qpos[a[0]], data.qpos[a[1]]]
                               for a in (r.base_qpos_adr for r in w.scene.robot_indices)])
+        masses, H = w.masses_now()
         return algorithm_row(float(data.time), positions, w.assembler_agents,
-                             w.deliverer_agents, w.centres, w.cost_now, w.ledger)
+                             w.deliverer_agents, w.centres, masses, H, w.ledger)
 
     def record(self, tick: int) -> None:
         """Every record_every ticks: a trace row, a states frame, the parts' top speed."""

@@ -19,7 +19,7 @@ import numpy as np
 
 from trussim.controllers.assembler import AssemblerAgent
 from trussim.controllers.construction import BuildRules
-from trussim.controllers.coverage import CoverageParams, EqualMassCoverage, team_cost
+from trussim.controllers.coverage import CoverageParams, EqualMassCoverage, cost
 from trussim.controllers.deliverer import DelivererAgent
 from trussim.controllers.ik import Footprint
 from trussim.controllers.messages import (
@@ -43,7 +43,7 @@ from trussim.envs.physics.placement import Placement, PlaceStage
 from trussim.envs.physics.result import BuildEnd, PhysicsResult, owners
 from trussim.envs.physics.senses import Senses
 from trussim.envs.runner import Interrupt
-from trussim.envs.trace import demand_deviation
+from trussim.envs.trace import demand_deviation, team_masses
 from trussim.envs.welds import WeldPool
 from trussim.envs.world import GO_ON, Progress, Quantity, Step, Team
 from trussim.errors import ConfigError
@@ -168,12 +168,11 @@ class PhysicsWorld:
         """The assemblers' virtual centres now."""
         return np.array([a.centre for a in self.assembler_agents])
 
-    @property
-    def cost_now(self) -> float:
-        """The team's cost (Eq. 4) with the masses of its regions now."""
-        live = [a for i, a in enumerate(self.assembler_agents) if i not in self.quiet]
-        cells = [a.cover.cell.mass for a in live if a.cover.cell is not None]
-        return team_cost(cells, self.coverage.unit_mass(1), len(live))
+    def masses_now(self) -> tuple[np.ndarray, float]:
+        """Each region's mass over an equal share of the team as it is (the silent left
+        out), and the team's cost (Eq. 4) from them."""
+        masses = team_masses(self.assembler_agents, self.coverage.unit_mass(1), self.quiet)
+        return masses, cost(np.delete(masses, list(self.quiet)))
 
     @property
     def coverage_run(self) -> CoverageRun:
@@ -181,10 +180,8 @@ class PhysicsWorld:
         return self.first.run(self._partition_reason() if self.first.done else None)
 
     def _partition_reason(self) -> str | None:
-        raw = np.array([a.cover.cell.mass for a in self.assembler_agents
-                        if a.cover.cell is not None])
-        n = len(self.assembler_agents)
-        return unsettled_reason(raw / self.coverage.unit_mass(n), self.config.comm_range)
+        return unsettled_reason(team_masses(self.assembler_agents, self.coverage.unit_mass(1)),
+                                self.config.comm_range)
 
     def _watch_first_coverage(self) -> Step:
         """On a decision tick: a row of the first coverage, or its end (every assembler has
@@ -193,7 +190,7 @@ class PhysicsWorld:
         if first.done:
             return GO_ON
         agents = self.assembler_agents
-        first.record(self.centres, np.array([a.mass for a in agents]))
+        first.record(self.centres, team_masses(agents, self.coverage.unit_mass(1)))
         if all(a.state is not AssemblerState.IDLE for a in agents):
             first.end = self.senses.t
             first.wall = time.perf_counter() - self.wall0
