@@ -21,6 +21,7 @@ from trussim.envs.physics.docking import DepotVisit
 from trussim.envs.physics.handover import Grasp
 from trussim.envs.physics.params import ControlParams, DockingParams
 from trussim.envs.physics.senses import Senses
+from trussim.envs.welds import wake_body
 from trussim.errors import ConfigError
 from trussim.models.truss import load_structure
 
@@ -259,6 +260,25 @@ def test_a_deliverer_docks_picks_up_and_returns_a_part():
     assert not world.welds.is_active(world.data, body.weld)
     back = [e for e in world.crew.journal.log.events if e["event"] == "return"]
     assert len(back) == 1 and back[0]["offset_mm"] <= 1e3 * world.params.docking.pickup_gate
+
+
+def test_a_hub_let_go_on_its_rails_comes_to_rest_on_them():
+    """Portal seed 0 stalled at 20/29: connector 3, let go by a deliverer still docking at
+    3 cm/s, rolled on its rails (no rolling friction) to the wall, back out and off their
+    open end, while the ledger kept it in the depot. It now stops within the pick-up gate."""
+    world = make_world()
+    m, d = world.model, world.data
+    hub = a_hub(world)
+    disp = world.depot.dispenser(hub)
+    body = world.parts.body(hub)
+    dof = m.jnt_dofadr[m.body_jntadr[body]]
+    wake_body(m, d, body)
+    d.qvel[dof:dof + 2] = 0.03 * np.asarray(disp.inward)
+    for _ in range(round(20.0 / world.params.control.dt)):
+        tick(world)
+    off = world.parts.pose(hub).pos - np.asarray(disp.rest.pos)
+    assert np.linalg.norm(off) < world.params.docking.pickup_gate
+    assert np.linalg.norm(d.qvel[dof:dof + 6]) < 1e-3
 
 
 def test_a_deliverer_passing_a_dispenser_does_not_hook_on_its_pegs():
