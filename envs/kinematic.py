@@ -70,7 +70,10 @@ class KinematicConfig:
     deliverers: int = 4
     assembly_time: float = 5.0  # T_a, seconds per part
     speed: float = 1.0  # m/s, top speed of every robot
-    comm_range: float = 10.0  # metres
+    #: metres: the README's table (docs/comm_range_table.py, a-bridge 10 + 10): from 6 m up
+    #: balance and construction time are within about a tenth of hearing everyone; below
+    #: 5 m they fall off (no more than half the site's 13.9 m diagonal)
+    comm_range: float = 6.0
     policy: str = "local-max"
     dim: int = 2  # 2: ground robots (structure projected on z); 3: free-flying robots
     max_time: float = 100_000.0  # s of simulated construction before giving up

@@ -207,12 +207,12 @@ def test_build_help_shows_every_default(monkeypatch):
     text = " ".join(out.split())  # undo the help formatter's line wrapping
     assert "default: 4" in text
     assert "local-max" in text
-    assert "10.0" in text
+    assert "default 6 (kinematic)" in text
     # every default the CLI shows is the default of the config it fills in
     config = KinematicConfig()
     for flag, value in (("--assemblers", config.assemblers), ("--deliverers", config.deliverers),
                         ("--assembly-time", config.assembly_time), ("--speed", config.speed),
-                        ("--comm-range", config.comm_range), ("--policy", config.policy),
+                        ("--policy", config.policy),
                         ("--order", config.order), ("--dim", config.dim)):
         after_flag = text[text.index(f" {flag} "):]
         shown = after_flag[after_flag.index("(default: ") + 10:].split(")")[0]
@@ -223,6 +223,12 @@ def test_build_help_shows_every_default(monkeypatch):
     after = text[text.index(" --max-time "):]
     assert f"{config.max_time:.0f} (kinematic)" in after.split("--out")[0]
     assert "3600 (physics)" in after.split("--out")[0]
+    # so does --comm-range (the physics one is PhysicsConfig's)
+    from trussim.envs.physics import PhysicsConfig
+
+    after = text[text.index(" --comm-range "):].split("--policy")[0]
+    assert f"default {config.comm_range:g} (kinematic)" in after
+    assert f"{PhysicsConfig().comm_range:g} (physics)" in after
     assert text.count("(default: ") >= 14
 
 

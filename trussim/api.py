@@ -60,7 +60,8 @@ def _robots(flag: str, value: object, limits: Limits, world: str) -> int:
 
 
 def partition(structure: str | os.PathLike | Truss, robots: int, *, seed: int = 0,
-              comm_range: float = 10.0, dim: int = 2, max_steps: int = 3000,
+              comm_range: float = KinematicConfig.comm_range, dim: int = 2,
+              max_steps: int = 3000,
               plot: str | os.PathLike | None = None,
               limits: Limits | Mapping[str, int] | None = None) -> dict:
     """Equal-mass partitioning alone: robots deployed beside the depot, Eq. 7 until settled.
@@ -119,8 +120,9 @@ class BuildPlan:
 def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
                world: str = "kinematic", assemblers: int = 4, deliverers: int = 4,
                assembly_time: float | None = None, speed: float | None = None,
-               comm_range: float = 10.0, policy: str = "local-max", order: str = "auto",
-               dim: int | None = None, seed: int = 0, max_time: float | None = None,
+               comm_range: float | None = None, policy: str = "local-max",
+               order: str = "auto", dim: int | None = None, seed: int = 0,
+               max_time: float | None = None,
                out: str | os.PathLike | None = None,
                limits: Limits | Mapping[str, int] | None = None,
                physics_params: PhysicsParams | None = None) -> BuildPlan:
@@ -142,7 +144,9 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
     common = {
         "assemblers": _robots("--assemblers", assemblers, limits, world),
         "deliverers": _robots("--deliverers", deliverers, limits, world),
-        "comm_range": checks.number("--comm-range", comm_range, checks.BOUNDS["--comm-range"]),
+        # (None: the world's own default, KinematicConfig's or PhysicsConfig's)
+        **({} if comm_range is None else {"comm_range": checks.number(
+            "--comm-range", comm_range, checks.BOUNDS["--comm-range"])}),
         "policy": checks.choice("--policy", policy, POLICIES),
         "order": checks.choice("--order", order, BUILD_ORDERS),
     }
@@ -175,7 +179,7 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
 def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
           world: str = "kinematic", assemblers: int = 4, deliverers: int = 4,
           assembly_time: float | None = None, speed: float | None = None,
-          comm_range: float = 10.0, policy: str = "local-max", order: str = "auto",
+          comm_range: float | None = None, policy: str = "local-max", order: str = "auto",
           dim: int | None = None, seed: int = 0, max_time: float | None = None,
           out: str | os.PathLike | None = None,
           progress: Callable[[float], None] | None = None,

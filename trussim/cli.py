@@ -80,7 +80,7 @@ def make_parser() -> argparse.ArgumentParser:
     part.add_argument("--robots", required=True,
                       help="number of assembling robots (at most the robots limit, 50)")
     part.add_argument("--seed", default=0, help="random seed")
-    part.add_argument("--comm-range", default=10.0, help="communication range (m)")
+    part.add_argument("--comm-range", default=6.0, help="communication range (m)")
     part.add_argument("--dim", type=int, choices=(2, 3), default=2,
                       help="2: ground robots (z projected), 3: free-flying robots")
     part.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -102,7 +102,8 @@ def make_parser() -> argparse.ArgumentParser:
     build.add_argument("--speed", default=argparse.SUPPRESS,
                        help="top speed of every robot (m/s), kinematic world only "
                             "(default: 1.0)")
-    build.add_argument("--comm-range", default=10.0, help="communication range (m)")
+    build.add_argument("--comm-range", default=None,
+                       help="communication range (m); default 6 (kinematic), 10 (physics)")
     build.add_argument("--policy", choices=("local-max", "probabilistic"),
                        default="local-max", help="how a deliverer picks its assembler")
     build.add_argument("--order", choices=("auto", "connected", "free"), default="auto",
@@ -242,7 +243,8 @@ def _build(args, out) -> int:
                       deliverers=_int(args.deliverers),
                       assembly_time=_float(getattr(args, "assembly_time", None)),
                       speed=_float(getattr(args, "speed", None)),
-                      comm_range=_float(args.comm_range), policy=args.policy,
+                      comm_range=None if args.comm_range is None else _float(args.comm_range),
+                      policy=args.policy,
                       order=args.order, dim=getattr(args, "dim", None), seed=_int(args.seed),
                       max_time=_float(args.max_time), out=args.out, limits=_limits(args))
     run_dir = args.out if args.out is not None else \

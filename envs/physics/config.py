@@ -15,6 +15,10 @@ class PhysicsConfig:
     deliverers: int = 4
     policy: str = "local-max"
     order: str = "connected"
+    #: metres: more than the kinematic world's 6, because the depot lies 4.6 to 9 m from the
+    #: a-bridge-3d and a deliverer there chooses what to fetch from what the assemblers
+    #: around its next target say they can place (it falls back to its memory and to the
+    #: stock otherwise: fetches no one takes, taken back)
     comm_range: float = 10.0
     max_time: float = 3600.0  # s of simulated time
     stall_time: float = 240.0  # s without a pick-up, hand-over or placement: a fault
