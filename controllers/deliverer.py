@@ -19,6 +19,14 @@ deliverer cancels the promise and offers the part to the next candidate, as for 
 cannot take it; a robot it gave up on is not offered this part again on this trip, and a
 robot it has heard busy (not WAITING) in one state for longer than `patience` is offered
 nothing until it is heard in another state.
+
+Nor does it ask the depot for one part type forever: a deliverer at the depot that has asked
+for a type for `depot_patience` seconds without getting it (the depot could not hand one out:
+its stock counted a hub that had rolled off its dispenser, and every dock for it failed) asks
+for another type in stock for a while. Without this, every deliverer asked for that same type
+(a tie between two assemblers' needs goes to the lower type), and the diagonal that another
+assembler could place stayed in the depot (a-bridge-3d, 6 + 6 robots, seed 4, stalled at 238
+of 240 parts).
 """
 
 from __future__ import annotations
@@ -45,6 +53,10 @@ PATIENCE = 120.0
 """s: how long a deliverer waits for its chosen assembler while that robot's broadcast state
 does not change (an assembly takes seconds to a minute; a robot in one state for two minutes
 is stuck, or the hand-over cannot happen)."""
+DEPOT_PATIENCE = 60.0
+"""s: how long a deliverer at the depot asks for one part type without getting it before it
+asks for another type in stock, and then how long it leaves that type alone (a pick-up takes
+seconds; the depot leaves a part it could not dock for alone for a minute)."""
 
 
 class DelivererAgent:
@@ -52,7 +64,8 @@ class DelivererAgent:
 
     def __init__(self, robot_id: int, density: Density, part_types: tuple[str, ...],
                  depot: np.ndarray, policy: str, rng: np.random.Generator,
-                 max_retries: int = 3, patience: float = PATIENCE):
+                 max_retries: int = 3, patience: float = PATIENCE,
+                 depot_patience: float = DEPOT_PATIENCE):
         if policy not in POLICIES:
             raise ConfigError(f"unknown delivery policy {policy!r}; choose one of "
                               f"{', '.join(POLICIES)}")
@@ -64,6 +77,7 @@ class DelivererAgent:
         self.rng = rng
         self.max_retries = max_retries
         self.patience = patience
+        self.depot_patience = depot_patience
         self.state = DelivererState.IDLE
         self.target: np.ndarray | None = None
         self.chosen: int | None = None
@@ -78,6 +92,8 @@ class DelivererAgent:
         self._watch_since = 0.0
         self._heard_state: dict[int, tuple] = {}  # robot -> (state, heard in it since)
         self._stuck: frozenset[int] = frozenset()  # busy in one state for over `patience`
+        self._asked: tuple[str, float] | None = None  # type asked for at the depot, since
+        self._left_alone: dict[str, float] = {}  # type -> until when it asks for others
 
     # -- decisions -----------------------------------------------------------------------
     def owner_of(self, q: np.ndarray, heard: dict[int, AssemblerBroadcast]) -> int | None:
@@ -154,6 +170,8 @@ class DelivererAgent:
         if obs.carrying is None:  # a new trip: nothing promised, no robot passed over yet
             self._passed = frozenset()
             self._watch = None
+        else:
+            self._asked = None  # the depot handed a part out
 
         if self.state is DelivererState.IDLE and not self.done and not any(
                 b.state is AssemblerState.IDLE for b in heard.values()):
@@ -180,12 +198,14 @@ class DelivererAgent:
                     self.target = self.density.sample(self.rng)
                     self._target_fresh = True
                 known = {**self.last_heard, **heard}
-                part_type = self.choose_type(obs.depot_stock or (),
+                part_type = self.choose_type(self._stock_to_ask(obs),
                                              self.candidates_at(self.target, known), known)
                 if part_type is None:
                     self.done = True
                     self.state = DelivererState.IDLE
                 else:
+                    if self._asked is None or self._asked[0] != part_type:
+                        self._asked = (part_type, obs.time)
                     action, target = "pickup", part_type
 
         if self.state is DelivererState.TO_TARGET and reached(obs, self.target):
@@ -238,6 +258,18 @@ class DelivererAgent:
         elif self.state is DelivererState.TO_TARGET:
             goal = self.target
         return Command(goal=goal, action=action, target=target, messages=tuple(messages))
+
+    def _stock_to_ask(self, obs: DelivererObservation) -> tuple[int, ...]:
+        """The depot's stock less the types it leaves alone: a type asked for longer than
+        `depot_patience` without a part handed out is left alone for `depot_patience` (all of
+        the stock when nothing else is in it)."""
+        stock = obs.depot_stock or ()
+        if self._asked is not None and obs.time - self._asked[1] > self.depot_patience:
+            self._left_alone[self._asked[0]] = obs.time + self.depot_patience
+            self._asked = None
+        avoid = {u for u, until in self._left_alone.items() if until > obs.time}
+        others = tuple(0 if self.types[k] in avoid else n for k, n in enumerate(stock))
+        return others if any(others) else stock
 
     def _give_up_or_retry(self) -> None:
         self.retries += 1

@@ -220,3 +220,44 @@ def test_assembler_cycle_and_demand(truss):
     assert before[0] - c.broadcast.demand[0] == pytest.approx(
         density.weights[slot] * inside[slot], rel=1e-9)
     assert "side" in c.broadcast.can_accept or "diagonal" in c.broadcast.can_accept
+
+
+def test_deliverer_asks_for_another_type_when_the_depot_gives_none(truss):
+    """A deliverer at the depot that asks for one type for longer than `depot_patience`
+    without getting a part (the depot cannot hand its last one out) asks for another type in
+    stock that an assembler can place, and for the first again once it has left it alone
+    that long. (a-bridge-3d, 6 + 6 robots, seed 4: every deliverer asked for the connector
+    that two needs tied on, the depot could not give it, and the diagonal that assembler 5
+    could place stayed in the depot: stalled at 238 of 240.)"""
+    W = 60.0  # the default depot_patience (DEPOT_PATIENCE)
+    d = make_deliverer(truss)
+    assert d.types == TYPES
+    depot = np.zeros(2)
+    heard = (bc(4, [2.0, 0.0], (1, 0, 0), (1, 0, 0), (5,), accept=("connector",)),
+             bc(5, [3.0, 0.0], (0, 1, 0), (0, 1, 0), (4,), accept=("diagonal",)))
+
+    def obs(t, stock=(1, 1, 0)):
+        return DelivererObservation(0, t, depot, depot, True, None, True, stock, heard)
+
+    d.step(obs(0.0))
+    asked = [d.step(obs(t)).target for t in (1.0, 30.0, W)]
+    assert asked == ["connector"] * 3  # the tie goes to the lower type
+    c = d.step(obs(W + 1.0))
+    assert (c.action, c.target) == ("pickup", "diagonal")
+    # the only type in stock is asked for even while it is left alone
+    assert d.step(obs(W + 2.0, (1, 0, 0))).target == "connector"
+    d2 = make_deliverer(truss)
+    d2.step(obs(0.0))
+    d2.step(obs(1.0))
+    d2.step(obs(W + 1.0))
+    assert d2.step(obs(1.5 * W)).target == "diagonal"
+    assert d2.step(obs(2.0 * W + 2.0)).target == "connector"  # left long enough
+    # a part handed out ends the wait: the next trip asks afresh
+    d3 = make_deliverer(truss)
+    d3.step(obs(0.0))
+    d3.step(obs(1.0))
+    d3.step(DelivererObservation(0, 50.0, depot, depot, True, "connector", True, (0, 1, 0),
+                                 heard))
+    d3.state = DelivererState.TO_SOURCE
+    assert d3.step(obs(W + 1.0)).target == "connector"
+    assert d.depot_patience == W
