@@ -185,28 +185,7 @@ class DelivererAgent:
             self.state = DelivererState.TO_SOURCE
 
         if self.state is DelivererState.TO_SOURCE and obs.at_depot and reached(obs, self.depot):
-            if obs.carrying is not None and self.returning:
-                action = "return"
-            elif obs.carrying is not None:
-                self.retries = 0
-                self.state = DelivererState.TO_TARGET
-            else:
-                self.returning = False
-                # Algorithm 1: t ~ phi_t; fetch what the robots around t can place now
-                # (from what it hears here, else from what it heard last)
-                if self.target is None or not self._target_fresh:
-                    self.target = self.density.sample(self.rng)
-                    self._target_fresh = True
-                known = {**self.last_heard, **heard}
-                part_type = self.choose_type(self._stock_to_ask(obs),
-                                             self.candidates_at(self.target, known), known)
-                if part_type is None:
-                    self.done = True
-                    self.state = DelivererState.IDLE
-                else:
-                    if self._asked is None or self._asked[0] != part_type:
-                        self._asked = (part_type, obs.time)
-                    action, target = "pickup", part_type
+            action, target = self._at_depot(obs, heard)
 
         if self.state is DelivererState.TO_TARGET and reached(obs, self.target):
             self._target_fresh = False
@@ -270,6 +249,33 @@ class DelivererAgent:
         avoid = {u for u, until in self._left_alone.items() if until > obs.time}
         others = tuple(0 if self.types[k] in avoid else n for k, n in enumerate(stock))
         return others if any(others) else stock
+
+    def _at_depot(self, obs: DelivererObservation, heard: dict[int, AssemblerBroadcast]
+                  ) -> tuple[str | None, str | None]:
+        """At the depot: give back a part it is returning, set out with one it carries, or
+        ask for the part type to fetch (its action and target)."""
+        if obs.carrying is not None and self.returning:
+            return "return", None
+        if obs.carrying is not None:
+            self.retries = 0
+            self.state = DelivererState.TO_TARGET
+            return None, None
+        self.returning = False
+        # Algorithm 1: t ~ phi_t; fetch what the robots around t can place now (from what it
+        # hears here, else from what it heard last)
+        if self.target is None or not self._target_fresh:
+            self.target = self.density.sample(self.rng)
+            self._target_fresh = True
+        known = {**self.last_heard, **heard}
+        part_type = self.choose_type(self._stock_to_ask(obs),
+                                     self.candidates_at(self.target, known), known)
+        if part_type is None:
+            self.done = True
+            self.state = DelivererState.IDLE
+            return None, None
+        if self._asked is None or self._asked[0] != part_type:
+            self._asked = (part_type, obs.time)
+        return "pickup", part_type
 
     def _give_up_or_retry(self) -> None:
         self.retries += 1

@@ -87,7 +87,8 @@ def run(quick: bool = False, out=print) -> None:
         f"{SWEEP_WORKERS} workers): {t_sweep:.1f} s, {done}/{len(points)} completed")
     out(f"  10 seeds: {whole:.0f} s{' (estimated)' if quick else ''}  "
         f"x{whole / SWEEP_AIM_S:.2f} the {SWEEP_AIM_S:.0f} s aim")
-    # the same builds one by one, each with its own coverage phase: what sharing it saves
+    # the same builds one by one, each with its own coverage brain: what sharing its memo of
+    # regions and commands saves
     t = time.perf_counter()
     for na, nd, ta in fig4_grid():
         if na == 10:
@@ -97,4 +98,4 @@ def run(quick: bool = False, out=print) -> None:
     run_sweep("a-bridge", seeds=(0,), grid=[g for g in fig4_grid() if g[0] == 10], workers=1)
     t_shared = time.perf_counter() - t
     out(f"  N_a = 10, one seed, one core: {t_alone:.1f} s build by build, {t_shared:.1f} s "
-        f"sharing the coverage phase  x{t_alone / t_shared:.2f}")
+        f"sharing the coverage brain  x{t_alone / t_shared:.2f}")
