@@ -265,6 +265,8 @@ class BuildState:
     moved: bool = True  # robots moved since who-hears-whom was worked out
     hears_a: np.ndarray | None = None  # [i, j]: assembler i hears assembler j
     hears_d: np.ndarray | None = None  # [j, i]: deliverer j hears assembler i
+    near_a: list[list[int]] = field(default_factory=list)  # whom each assembler hears
+    near_d: list[list[int]] = field(default_factory=list)  # ... and each deliverer
     everyone: bool = False  # every robot hears every assembler (the usual case)
     before: list[Enum] = field(default_factory=list)  # every agent's state as the round began
     tick: int = 0  # coverage ticks so far (a tick is due at tick * dt)
@@ -470,6 +472,10 @@ class KinematicWorld:
             s.hears_a[:, silent] = False
             s.hears_d[:, silent] = False
         s.everyone = bool(s.hears_a.all() and s.hears_d.all())
+        # whom each robot hears, as index lists (worked out once per move, used every round)
+        s.near_a = [[j for j in np.flatnonzero(row).tolist() if j != i]
+                    for i, row in enumerate(s.hears_a)]
+        s.near_d = [np.flatnonzero(row).tolist() for row in s.hears_d]
         s.moved = False
 
     def _observe_assemblers(self) -> list[AssemblerObservation | None]:
@@ -479,7 +485,7 @@ class KinematicWorld:
         if s.moved:
             self._hear()
         s.before = [a.state for a in s.everybody]
-        t, everyone, hears = s.t, s.everyone, s.hears_a
+        t, everyone = s.t, s.everyone
         broadcasts, memo, asked = s.broadcasts, s.a_team.memo, s.a_team.asked
         self._prefetch_regions()
         ids = tuple(map(id, broadcasts))
@@ -489,7 +495,7 @@ class KinematicWorld:
                 near = broadcasts[:i] + broadcasts[i + 1:]
                 near_ids = ids[:i] + ids[i + 1:]
             else:
-                near = [broadcasts[j] for j in np.flatnonzero(hears[i]) if j != i]
+                near = [broadcasts[j] for j in s.near_a[i]]
                 near_ids = tuple(map(id, near))
             if i in s.quiet:
                 out.append(None)
@@ -523,14 +529,14 @@ class KinematicWorld:
             return
         s.prefetched = centres
         obs = [CoverageObservation(i, centres[i], tuple(
-            Heard(int(j), centres[j], 0.0) for j in np.flatnonzero(s.hears_a[i]) if j != i))
+            Heard(j, centres[j], 0.0) for j in s.near_a[i]))
                for i in range(len(centres)) if i not in s.quiet]
         self.coverage.prefetch(obs)
 
     def _observe_deliverers(self) -> list[DelivererObservation | None]:
         """What each deliverer senses and hears: the assemblers' broadcasts of this round."""
         s, ledger = self.state, self.ledger
-        t, everyone, hears = s.t, s.everyone, s.hears_d
+        t, everyone = s.t, s.everyone
         broadcasts, memo, asked = s.broadcasts, s.d_team.memo, s.d_team.asked
         depot_bytes = self._depot_bytes
         if everyone:
@@ -541,7 +547,7 @@ class KinematicWorld:
             if everyone:
                 heard, near_ids = heard_all, ids_all
             else:
-                heard = tuple([broadcasts[i] for i in np.flatnonzero(hears[j])])
+                heard = tuple([broadcasts[i] for i in s.near_d[j]])
                 near_ids = tuple(map(id, heard))
             p = m.position
             p_bytes = p.tobytes()
