@@ -314,7 +314,9 @@ class AssemblerAgent:
 
     def _partners(self) -> tuple[AssemblerBroadcast, ...]:
         """Whom its partition is worked out with: those it hears, and those it remembers."""
-        return self._heard + self._out_of_range if self._out_of_range else self._heard
+        if not self._out_of_range:
+            return self._heard
+        return tuple(sorted(self._heard + self._out_of_range, key=lambda b: b.id))
 
     def step(self, obs: AssemblerObservation) -> Command:
         heard = self._listen(obs)

@@ -103,6 +103,10 @@ class Roster:
                 self.gone = self.gone | {b.id}
 
 
+def _by_id(b: Announcement) -> int:
+    return b.id
+
+
 class VirtualCentre:
     """One robot's partition: its virtual centre, region and mass, kept live by Eq. 7.
 
@@ -148,7 +152,9 @@ class VirtualCentre:
         It decides only when what it hears is what it heard the round before: the masses its
         neighbours broadcast then belong to the centres they broadcast (each tick takes three
         rounds: a move, the new regions' masses, and a quiet round)."""
-        obs = self.observation((*heard, *remembered) if remembered else heard)
+        # (by id: the order a batch of the team's cells is worked out in)
+        obs = self.observation(sorted((*heard, *remembered), key=_by_id) if remembered
+                               else heard)
         self.cell = self.controller.region(obs)
         self.mass = self.controller.mass(self.cell, obs.team_size)
         flags = tuple(b.settled for b in heard)  # (of those it hears now)

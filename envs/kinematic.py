@@ -519,19 +519,19 @@ class KinematicWorld:
         return out
 
     def _prefetch_regions(self) -> None:
-        """Once the centres have moved, every assembler's region from the centres it hears,
-        in one batch (for speed: each is the cell the robot computes itself, bit for bit,
-        which it then finds in the coverage memo)."""
+        """Once the centres have moved, every assembler's region from the centres of all the
+        others, in one batch (for speed: it is the cell the robot computes itself, bit for
+        bit, when it has heard from every one of them, now or before, since they last moved;
+        it then finds the cell in the coverage memo)."""
         s = self.state
         centres = tuple(b.centre for b in s.broadcasts)
         if s.prefetched is not None and all(
                 a is b for a, b in zip(centres, s.prefetched, strict=True)):
             return
         s.prefetched = centres
-        obs = [CoverageObservation(i, centres[i], tuple(
-            Heard(j, centres[j], 0.0) for j in s.near_a[i]))
-               for i in range(len(centres)) if i not in s.quiet]
-        self.coverage.prefetch(obs)
+        live = [i for i in range(len(centres)) if i not in s.quiet]
+        self.coverage.prefetch([CoverageObservation(i, centres[i], tuple(
+            Heard(j, centres[j], 0.0) for j in live if j != i)) for i in live])
 
     def _observe_deliverers(self) -> list[DelivererObservation | None]:
         """What each deliverer senses and hears: the assemblers' broadcasts of this round."""
