@@ -75,6 +75,7 @@ class AssemblerAgent:
         self._broadcast_where: bytes | None = None
         self._broadcast: AssemblerBroadcast | None = None
         self._content: dict = {}
+        self._content_said: dict | None = None  # the content of its latest broadcast
         self._version = 0
         self._said_centre = np.zeros(0)  # the centre it last broadcast (kept while unchanged)
         self._slot_points = np.array([sl.position[: self.dim] for sl in truss.slots])
@@ -217,9 +218,12 @@ class AssemblerAgent:
             self._cover_key = cover_key
             content["cover_version"] = self._cover_version
         self._broadcast_where = where
-        self._broadcast = AssemblerBroadcast(id=self.id, position=np.array(position,
-                                                                            dtype=float),
-                                             **content)
+        if content is self._content_said and self._broadcast is not None:
+            self._broadcast = self._broadcast.moved_to(np.array(position, dtype=float))
+        else:
+            self._broadcast = AssemblerBroadcast(id=self.id, position=np.array(
+                position, dtype=float), **content)
+            self._content_said = content
         return self._broadcast
 
     def _make_content(self) -> dict:

@@ -72,6 +72,14 @@ class AssemblerBroadcast:
     def total_demand(self) -> float:
         return float(sum(self.demand))
 
+    def moved_to(self, position: np.ndarray) -> AssemblerBroadcast:
+        """The same broadcast sent from another position (a robot on the move resends it;
+        made without the dataclass's field-by-field set-up, which costs more)."""
+        out = object.__new__(AssemblerBroadcast)
+        out.__dict__.update(self.__dict__)
+        out.__dict__["position"] = position
+        return out
+
 
 @dataclass(frozen=True)
 class Promise:

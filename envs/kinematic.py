@@ -488,15 +488,17 @@ class KinematicWorld:
         t, everyone = s.t, s.everyone
         broadcasts, memo, asked = s.broadcasts, s.a_team.memo, s.a_team.asked
         self._prefetch_regions()
-        ids = tuple(map(id, broadcasts))
+        # what an assembler takes from a broadcast is all in its version, but for where its
+        # sender is (its failure detector would only judge from an older sighting)
+        said = tuple([(b.id, b.version) for b in broadcasts])
         out: list[AssemblerObservation | None] = []
         for i, (agent, body) in enumerate(zip(s.assemblers, s.bodies, strict=True)):
             if everyone:
                 near = broadcasts[:i] + broadcasts[i + 1:]
-                near_ids = ids[:i] + ids[i + 1:]
+                near_ids = said[:i] + said[i + 1:]
             else:
                 near = [broadcasts[j] for j in s.near_a[i]]
-                near_ids = tuple(map(id, near))
+                near_ids = tuple([said[j] for j in s.near_a[i]])
             if i in s.quiet:
                 out.append(None)
                 continue
