@@ -190,7 +190,7 @@ class AssemblerAgent:
         local = (owners[:, None] == np.array((self.id, *self.neighbours))[None, :]).any(axis=1)
         self.nearby = tuple(int(k) for k in np.flatnonzero(local))
 
-    def broadcast(self, position: np.ndarray) -> AssemblerBroadcast:
+    def broadcast(self, position: np.ndarray, time: float = 0.0) -> AssemblerBroadcast:
         """What it tells the others; rebuilt only when something in it changed (a robot on
         the move resends the same content from a new position)."""
         cover, roster = self.cover, self.roster
@@ -219,10 +219,10 @@ class AssemblerAgent:
             content["cover_version"] = self._cover_version
         self._broadcast_where = where
         if content is self._content_said and self._broadcast is not None:
-            self._broadcast = self._broadcast.moved_to(np.array(position, dtype=float))
+            self._broadcast = self._broadcast.moved_to(np.array(position, dtype=float), time)
         else:
             self._broadcast = AssemblerBroadcast(id=self.id, position=np.array(
-                position, dtype=float), **content)
+                position, dtype=float), said_at=time, **content)
             self._content_said = content
         return self._broadcast
 
@@ -351,7 +351,7 @@ class AssemblerAgent:
                 self.state = AssemblerState.ASSEMBLING
         if self.state is AssemblerState.ASSEMBLING:
             action, target = "place", self.task
-        bc = self.broadcast(obs.position)
+        bc = self.broadcast(obs.position, obs.time)
         if action == "accept":
             target = bc.can_accept
         return Command(goal=goal, action=action, target=target, broadcast=bc)

@@ -67,17 +67,19 @@ class AssemblerBroadcast:
     #: rest as it was: listeners skip what they have already taken in)
     version: int = 0
     cover_version: int = 0  # ... and of what it says for the partition (centre to `gone`)
+    said_at: float = 0.0  # when it last said where it is (s; it may say it again later)
 
     @property
     def total_demand(self) -> float:
         return float(sum(self.demand))
 
-    def moved_to(self, position: np.ndarray) -> AssemblerBroadcast:
+    def moved_to(self, position: np.ndarray, time: float) -> AssemblerBroadcast:
         """The same broadcast sent from another position (a robot on the move resends it;
         made without the dataclass's field-by-field set-up, which costs more)."""
         out = object.__new__(AssemblerBroadcast)
         out.__dict__.update(self.__dict__)
         out.__dict__["position"] = position
+        out.__dict__["said_at"] = time
         return out
 
 

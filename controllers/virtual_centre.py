@@ -42,6 +42,7 @@ class Announcement(Protocol):
     team: frozenset[int]
     gone: frozenset[int]
     settled: bool
+    said_at: float  # when it said where it is
 
 
 @dataclass
@@ -98,8 +99,10 @@ class Roster:
                 continue
             d = math.hypot(float(b.position[0] - last_position[0]),
                            float(b.position[1] - last_position[1]))
-            # (both robots may have driven apart at their top speed since)
-            if d + 2.0 * self.max_speed * (time - last_time) < self.comm_range:
+            # (both robots may have driven apart at their top speed since it said where it
+            # was, which is no later than when this robot last heard it)
+            since = time - min(last_time, b.said_at)
+            if d + 2.0 * self.max_speed * since < self.comm_range:
                 self.gone = self.gone | {b.id}
 
 

@@ -156,6 +156,7 @@ class CentreNews:
     gone: frozenset[int]
     settled: bool
     resting: bool = False
+    said_at: float = 0.0
 
     def same_as(self, other: CentreNews) -> bool:
         return (self.centre.tobytes() == other.centre.tobytes() and self.mass == other.mass
@@ -212,7 +213,7 @@ def _instant(controller: EqualMassCoverage, robots: list[VirtualCentre],
         for r, h in zip(robots, heard, strict=True):
             r.update(t, h)
             fresh.append(CentreNews(r.id, r.centre.copy(), r.centre.copy(), r.mass,
-                                    r.roster.team, r.roster.gone, r.settled, r.resting))
+                                    r.roster.team, r.roster.gone, r.settled, r.resting, t))
         if all(a.same_as(b) for a, b in zip(fresh, news, strict=True)):
             return fresh
         news = fresh

@@ -58,9 +58,9 @@ def test_gaussian_masses_of_a_region_against_numerical_integration():
 
 
 class Said:
-    def __init__(self, i, position, team=frozenset(), gone=frozenset()):
+    def __init__(self, i, position, team=frozenset(), gone=frozenset(), said_at=0.0):
         self.id, self.position, self.centre = i, np.asarray(position, float), None
-        self.mass, self.settled = 1.0, True
+        self.mass, self.settled, self.said_at = 1.0, True, said_at
         self.team, self.gone = frozenset(team), frozenset(gone)
 
 
@@ -74,6 +74,12 @@ def test_roster_learns_the_team_by_messages_and_a_silent_neighbour_leaves_it():
     # 0.1 s; robot 4 may just have left the range
     r.hear(0.1, me, [])
     assert r.gone == {1} and r.team == {0, 2, 3, 4}
+    # nor is a robot missed that said where it was long before it was last heard: it may
+    # have driven off since it said so
+    r2 = Roster(0, comm_range=5.0, max_speed=1.0)
+    r2.hear(10.0, me, [Said(1, [1.0, 0.0], said_at=8.0)])
+    r2.hear(10.1, me, [])
+    assert r2.gone == frozenset()
     # what a neighbour knows failed spreads the same way
     r.hear(0.2, me, [Said(2, [2.0, 0.0], {2, 3}, gone={3})])
     assert r.team == {0, 2, 4} and r.gone == {1, 3}

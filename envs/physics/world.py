@@ -142,7 +142,7 @@ class PhysicsWorld:
         self.arms = [Arm(r, self.data, self.params) for r in sc.assemblers]
         for body, arm in zip(self.a_bodies, self.arms, strict=True):
             body.arm = arm.state
-        self.broadcasts = {i: a.broadcast(self._base(sc.assemblers[i])[:2])
+        self.broadcasts = {i: a.broadcast(self._base(sc.assemblers[i])[:2], 0.0)
                            for i, a in enumerate(self.assembler_agents)}
         self.senses = Senses(na, nd, self.params.sensing.radius)
         self.crew = Crew(self, self.rng.spawn(1)[0])
