@@ -82,6 +82,7 @@ class AssemblerAgent:
         self._cover_key: tuple | None = None
         self._cover_version = 0
         self.promised: dict[int, str] = {}  # deliverer id -> part type on its way
+        self._promises = 0  # changes to `promised` so far
         self.held: str | None = None
         self.task: int | None = None  # slot being assembled
         #: width of the kernel that scores how much unbuilt structure surrounds a slot
@@ -194,10 +195,10 @@ class AssemblerAgent:
         """What it tells the others; rebuilt only when something in it changed (a robot on
         the move resends the same content from a new position)."""
         cover, roster = self.cover, self.roster
-        key = (self.state, self.held, self.task, tuple(sorted(self.promised.items())),
-               len(self.known_placed), cover.mass, cover.settled, cover.resting,
-               roster.team, roster.gone, self.claimed, self.region, self.neighbours,
-               cover.centre.tobytes())
+        # (the promises by their count of changes, the centre by its count of moves)
+        key = (self.state, self.held, self.task, self._promises, len(self.known_placed),
+               cover.mass, cover.settled, cover.resting, roster.team, roster.gone,
+               self.claimed, self.region, self.neighbours, cover.moves)
         where = position.tobytes()
         if key == self._broadcast_key:
             if where == self._broadcast_where:
@@ -258,6 +259,7 @@ class AssemblerAgent:
     def _listen(self, obs: AssemblerObservation) -> tuple[AssemblerBroadcast, ...]:
         """Messages, news of its own hands, and what the team says; its partition follows."""
         for msg in obs.inbox:
+            self._promises += 1
             if msg.cancel:
                 self.promised.pop(msg.sender, None)
             else:
@@ -284,6 +286,7 @@ class AssemblerAgent:
             self.roster.still_hears(obs.time, obs.position, raw)
         heard = self._heard
         if obs.received_from is not None:
+            self._promises += 1
             self.promised.pop(obs.received_from, None)
         if obs.placed_slot is not None:
             self.own_placed.add(obs.placed_slot)
