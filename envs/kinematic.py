@@ -34,6 +34,7 @@ from trussim.controllers.messages import (
     AssemblerState,
     Command,
     DelivererObservation,
+    DelivererState,
     Promise,
 )
 from trussim.envs import runner
@@ -551,6 +552,10 @@ class KinematicWorld:
             else:
                 heard = tuple([broadcasts[i] for i in s.near_d[j]])
                 near_ids = tuple(map(id, heard))
+            if agent.state is DelivererState.IDLE:
+                # (one that waits for the assemblers to leave IDLE takes only their states
+                # from what they say: the first coverage changes the rest every round)
+                near_ids = tuple([(b.id, b.state) for b in heard])
             p = m.position
             p_bytes = p.tobytes()
             at_depot = p_bytes == depot_bytes
