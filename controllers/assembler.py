@@ -61,17 +61,20 @@ class AssemblerAgent:
         self.own_placed: set[int] = set()
         self.known_placed: set[int] = set()
         self._known_frozen: frozenset[int] = frozenset()
-        self._sources: tuple[frozenset[int], ...] = ()
+        self._seen: dict[int, frozenset[int]] = {}  # robot: the placed set it last said
         self.claimed: frozenset[int] = frozenset()  # slots robots it hears are assembling
         self._region_key: tuple | None = None
-        # whom it heard last, and the versions of what they said (all of it; the partition's)
+        # whom it heard last, and the versions of what they said (what an assembler takes
+        # from it; the partition's)
         self._heard_ids: tuple[int, ...] = ()
         self._heard_versions: tuple[int, ...] = ()
         self._heard_covers: tuple[int, ...] = ()
         self._heard: tuple[AssemblerBroadcast, ...] = ()
         self._memory: dict[int, AssemblerBroadcast] = {}  # team member: its last broadcast
         self._out_of_range: tuple[AssemblerBroadcast, ...] = ()  # ... of those not heard now
-        self._broadcast_key: tuple | None = None
+        self._work_key: tuple | None = None  # what the deliverers' part was made from
+        self._work: dict = {}
+        self._cover_part: dict = {}
         self._broadcast_where: bytes | None = None
         self._broadcast: AssemblerBroadcast | None = None
         self._content: dict = {}
@@ -79,8 +82,10 @@ class AssemblerAgent:
         self._version = 0
         self._said_centre = np.zeros(0)  # the centre it last broadcast (kept while unchanged)
         self._slot_points = np.array([sl.position[: self.dim] for sl in truss.slots])
-        self._cover_key: tuple | None = None
+        self._cover_key: tuple | None = None  # what the partition's part was made from
         self._cover_version = 0
+        self._peer_key: tuple | None = None
+        self._peer_version = 0
         self.promised: dict[int, str] = {}  # deliverer id -> part type on its way
         self._promises = 0  # changes to `promised` so far
         self.held: str | None = None
@@ -156,21 +161,28 @@ class AssemblerAgent:
 
     def _learn_placed(self, heard: tuple[AssemblerBroadcast, ...]) -> None:
         """Add what the robots it hears know placed; nothing is ever forgotten."""
-        sources = tuple(b.placed for b in heard)
-        if len(sources) == len(self._sources) and all(
-                a is b for a, b in zip(sources, self._sources, strict=True)):
-            return  # nothing new (robots resend the same sets)
-        self._sources = sources
-        before = len(self.known_placed)
-        for placed in sources:
-            if not placed <= self.known_placed:
-                self.known_placed |= placed
-        if len(self.known_placed) != before:
-            self._placed_changed()
+        known, mine = self.known_placed, self._known_frozen
+        learnt: set[int] = set()
+        same: frozenset[int] | None = None  # a heard set equal to what it now knows
+        for b in heard:
+            placed = b.placed
+            if placed is mine or placed is self._seen.get(b.id):
+                continue  # (robots resend the same sets, and pass on the ones they adopt)
+            self._seen[b.id] = placed
+            if not placed <= known:
+                learnt |= placed - known
+                known |= placed
+            if len(placed) == len(known):
+                same = placed
+        if learnt:
+            self._placed_changed(learnt, same if same is not None and len(same) == len(known)
+                                 else None)
 
-    def _placed_changed(self) -> None:
-        self._known_frozen = frozenset(self.known_placed)
-        self._unplaced[list(self.known_placed)] = 0.0
+    def _placed_changed(self, new: set[int], shared: frozenset[int] | None = None) -> None:
+        """It knows of `new` placements; `shared`: a heard set equal to all it knows, which
+        it passes on as it is (its listeners then see a set they already hold)."""
+        self._known_frozen = shared if shared is not None else frozenset(self.known_placed)
+        self._unplaced[list(new)] = 0.0
 
     def _update_region(self, heard: tuple[AssemblerBroadcast, ...]) -> None:
         """Its slots: those nearest its centre among the centres it hears, and its task."""
@@ -195,29 +207,20 @@ class AssemblerAgent:
         """What it tells the others; rebuilt only when something in it changed (a robot on
         the move resends the same content from a new position)."""
         cover, roster = self.cover, self.roster
-        # (the promises by their count of changes, the centre by its count of moves)
-        key = (self.state, self.held, self.task, self._promises, len(self.known_placed),
-               cover.mass, cover.settled, cover.resting, roster.team, roster.gone,
-               self.claimed, self.region, self.neighbours, cover.moves)
+        # (the promises by their count of changes, the centre by its count of moves; the
+        # demand follows the region's cell once it works)
+        work_key = (self.state, self.held, self.task, self._promises, len(self.known_placed),
+                    self.claimed, self.region, self.neighbours,
+                    None if self.state is AssemblerState.IDLE else cover.cell)
+        cover_key = (cover.moves, cover.mass, cover.settled, cover.resting, roster.team,
+                     roster.gone)
         where = position.tobytes()
-        if key == self._broadcast_key:
+        if work_key == self._work_key and cover_key == self._cover_key:
             if where == self._broadcast_where:
                 return self._broadcast
             content = self._content
         else:
-            self._broadcast_key = key
-            content = self._content = self._make_content()
-            self._version += 1
-            content["version"] = self._version
-            cover_key = (content["centre"], content["mass"], content["settled"],
-                         content["covering"], content["team"], content["gone"])
-            if self._cover_key is None or any(
-                    a is not b and a != b for a, b in zip(cover_key[1:], self._cover_key[1:],
-                                                          strict=True)) or \
-                    cover_key[0] is not self._cover_key[0]:
-                self._cover_version += 1
-            self._cover_key = cover_key
-            content["cover_version"] = self._cover_version
+            content = self._content = self._new_content(work_key, cover_key)
         self._broadcast_where = where
         if content is self._content_said and self._broadcast is not None:
             self._broadcast = self._broadcast.moved_to(np.array(position, dtype=float), time)
@@ -227,20 +230,42 @@ class AssemblerAgent:
             self._content_said = content
         return self._broadcast
 
-    def _make_content(self) -> dict:
+    def _new_content(self, work_key: tuple, cover_key: tuple) -> dict:
+        """The broadcast's content after a change, with its counts of changes: of all of it,
+        of the partition's part, and of what other assemblers take in."""
+        if work_key != self._work_key:
+            self._work_key, self._work = work_key, self._work_content()
+        if cover_key != self._cover_key:
+            self._cover_key, self._cover_part = cover_key, self._cover_content()
+            self._cover_version += 1
+        self._version += 1
+        content = {**self._work, **self._cover_part, "version": self._version,
+                   "cover_version": self._cover_version}
+        # (what another assembler takes in: what is placed, what is claimed, the partition)
+        peer_key = (content["placed"], content["task"], self._cover_version)
+        if self._peer_key is None or peer_key[0] is not self._peer_key[0] or \
+                peer_key[1:] != self._peer_key[1:]:
+            self._peer_version += 1
+        self._peer_key = peer_key
+        content["peer_version"] = self._peer_version
+        return content
+
+    def _cover_content(self) -> dict:
+        if self._said_centre.tobytes() != self.centre.tobytes():
+            self._said_centre = self.centre.copy()
+        cover = self.cover
+        return dict(centre=self._said_centre, mass=cover.mass, team=self.roster.team,
+                    gone=self.roster.gone, settled=cover.settled, covering=not cover.resting)
+
+    def _work_content(self) -> dict:
         raw = self.placeable_counts()
         reserved = self._reserved()
         waiting = self.state is AssemblerState.WAITING and self.held is None
-        if self._said_centre.tobytes() != self.centre.tobytes():
-            self._said_centre = self.centre.copy()
         return dict(
-            centre=self._said_centre, state=self.state, mass=self.mass,
-            demand=self.demand(),
+            state=self.state, demand=self.demand(),
             placeable=tuple(max(0, raw[u] - reserved[u]) for u in self.types),
             can_accept=tuple(u for u in self.types if waiting and raw[u] > 0),
-            neighbours=self.neighbours, placed=self._known_frozen, team=self.roster.team,
-            gone=self.roster.gone, settled=self.cover.settled,
-            covering=not self.cover.resting, task=self.task,
+            neighbours=self.neighbours, placed=self._known_frozen, task=self.task,
             demand_parts=self.demand_parts())
 
     # -- the state machine ---------------------------------------------------------------
@@ -266,7 +291,7 @@ class AssemblerAgent:
                 self.promised[msg.sender] = msg.part_type
         raw = obs.heard
         ids = tuple([b.id for b in raw])
-        versions = tuple([b.version for b in raw])
+        versions = tuple([b.peer_version for b in raw])
         news = False  # for its partition: centres, masses, flags or the team changed
         if ids != self._heard_ids or versions != self._heard_versions:
             # (when only where robots are has changed, there is nothing to take in)
@@ -291,14 +316,14 @@ class AssemblerAgent:
         if obs.placed_slot is not None:
             self.own_placed.add(obs.placed_slot)
             self.known_placed.add(obs.placed_slot)
-            self._placed_changed()
+            self._placed_changed({obs.placed_slot})
             self.held = None
             self.task = None
             self.state = AssemblerState.WAITING
         cover = self.cover
         if news or cover.cell is None or (obs.time + TICK_SLACK >= cover.next_tick
                                           and not cover.resting):
-            cover.update(obs.time, heard, self._out_of_range)
+            cover.update(obs.time, heard, self._out_of_range, unchanged=not news)
             news = True
         # (its region is its work: not before the first coverage has placed it)
         idle = self.state is AssemblerState.IDLE

@@ -20,6 +20,7 @@ through the `Heard` records passed in.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -164,9 +165,9 @@ class EqualMassCoverage:
         unit = self.unit_mass(obs.team_size)
         own = cell.mass / unit
         masses = np.array([own] + [heard_mass[j] for j in cell.neighbours])
-        grads = np.vstack([cell.mass_gradient_self()[None, :] if cell.neighbours
-                           else np.zeros((1, self.density.dim)),
-                           -cell.face_integrals]) / unit
+        grads = np.concatenate([cell.mass_gradient_self()[None, :] if cell.neighbours
+                                else np.zeros((1, self.density.dim)),
+                                -cell.face_integrals]) / unit
         # prod_{k != j} M_k for every j, without dividing (a mass may be zero)
         before = np.concatenate([[1.0], np.cumprod(masses)[:-1]])
         after = np.concatenate([np.cumprod(masses[::-1])[-2::-1], [1.0]])
@@ -178,14 +179,14 @@ class EqualMassCoverage:
         # as they do right after deployment beside the depot.
         local = float(np.prod(masses))
         velocity = p.gain * local * J / (J @ J + (p.lam * local) ** 2)
-        speed = float(np.linalg.norm(velocity))
+        speed = math.sqrt(velocity @ velocity)  # (np.linalg.norm's own arithmetic)
         if speed > p.max_speed:
             velocity *= p.max_speed / speed
         # Eq. 7 holds in continuous time; held for a tick it can overshoot where the masses
         # are very sensitive to p_i, so the step is capped by a line search on the robot's own
         # linearised local product (all local quantities, direction unchanged).
-        speed = float(np.linalg.norm(velocity))
-        if speed > 0.0 and np.isfinite(p.step_fraction):
+        speed = math.sqrt(velocity @ velocity)
+        if speed > 0.0 and math.isfinite(p.step_fraction):
             limit = p.step_fraction * local_step_limit(masses, grads @ (velocity / speed))
             if speed * p.dt > limit:
                 velocity *= limit / (speed * p.dt)

@@ -67,6 +67,9 @@ class AssemblerBroadcast:
     #: rest as it was: listeners skip what they have already taken in)
     version: int = 0
     cover_version: int = 0  # ... and of what it says for the partition (centre to `gone`)
+    #: ... and of what another assembler takes from it: the partition, `placed` and `task`
+    #: (the rest is for the deliverers)
+    peer_version: int = 0
     said_at: float = 0.0  # when it last said where it is (s; it may say it again later)
 
     @property

@@ -133,46 +133,55 @@ class VirtualCentre:
         self.next_tick = -np.inf
         self._decided: tuple | None = None  # the inputs of its last decision
         self._inputs: tuple | None = None  # the inputs it has now
+        self._obs: CoverageObservation | None = None  # ... and the observation they are from
+        self._rests = False  # `resting`, as of its last update
         self.moves = 0
 
     @property
     def resting(self) -> bool:
         """Nothing to do on the next tick unless what it hears changes."""
-        return self._all_settled and self._inputs == self._decided
+        return self._rests
 
     def observation(self, heard: Sequence[Announcement]) -> CoverageObservation:
         """What its region and command are computed from (the same for a batch prefetch)."""
+        team = self.roster.team
         return CoverageObservation(self.id, self.centre, tuple(
-            Heard(b.id, b.centre, b.mass) for b in heard if b.id in self.roster.team),
-            self.roster.size)
+            [Heard(b.id, b.centre, b.mass) for b in heard if b.id in team]), len(team))
 
     def update(self, time: float, heard: Sequence[Announcement],
-               remembered: Sequence[Announcement] = ()) -> bool:
+               remembered: Sequence[Announcement] = (), *, unchanged: bool = False) -> bool:
         """Region and mass from what it hears (and the last word of members out of range,
         `remembered`); on a due coverage tick, Eq. 7 unless it rests. True if the centre
-        moved.
+        moved. `unchanged`: the caller knows that what it hears is what it heard at the last
+        update (the same robots, saying the same for the partition), so nothing is redone.
 
         It decides only when what it hears is what it heard the round before: the masses its
         neighbours broadcast then belong to the centres they broadcast (each tick takes three
         rounds: a move, the new regions' masses, and a quiet round)."""
-        # (by id: the order a batch of the team's cells is worked out in)
-        obs = self.observation(sorted((*heard, *remembered), key=_by_id) if remembered
-                               else heard)
-        self.cell = self.controller.region(obs)
-        self.mass = self.controller.mass(self.cell, obs.team_size)
-        flags = tuple(b.settled for b in heard)  # (of those it hears now)
-        inputs = (obs.command_key, flags)
+        if unchanged and self._obs is not None:
+            obs, inputs = self._obs, self._inputs
+        else:
+            # (by id: the order a batch of the team's cells is worked out in)
+            partners = sorted((*heard, *remembered), key=_by_id) if remembered else heard
+            obs = self._obs = self.observation(partners)
+            self.cell = self.controller.region(obs)
+            self.mass = self.controller.mass(self.cell, obs.team_size)
+            # (a member that drove out of range said last that it was settled, and its
+            # centre still bounds the region: its leaving is no news)
+            inputs = (obs.command_key, tuple([b.settled for b in partners]))
         quiet = inputs == self._inputs
         self._inputs = inputs
+        self._rests = self._all_settled and inputs == self._decided
         if not quiet or time + TICK_SLACK < self.next_tick or self.resting:
             return False
         command = self.controller.command(obs, self.cell)
         self._decided = inputs
         self.settled = command.settled
-        self._all_settled = command.settled and all(flags)
+        self._all_settled = self._rests = command.settled and all(inputs[1])
         self.next_tick = time + self.dt
         if self._all_settled:
             return False
         self.centre = self.site.clip(self.centre + self.dt * command.velocity)
+        self._obs = None  # (from where it was)
         self.moves += 1
         return True

@@ -24,6 +24,7 @@ derivative of the computed mass.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,9 +43,10 @@ _Z_CUTOFF = 7.0
 _BOX_LABEL = -1
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Cell:
-    """Robot i's region: raw mass, the neighbours it shares faces with, and F_ij per face."""
+    """Robot i's region: raw mass, the neighbours it shares faces with, and F_ij per face
+    (cells compare by identity: the coverage memo hands out one object per set of inputs)."""
 
     mass: float
     neighbours: tuple[int, ...]
@@ -201,16 +203,14 @@ def _integrate_regions(lower: np.ndarray, upper: np.ndarray, regions: list[_Regi
     its own region gets bit-for-bit what a team computation gives it.
     """
     polys = [region_polygon(lower, upper, r.normals, r.offsets, r.ids) for r in regions]
-    reach = _FAR * sigma
+    live = [r for r, (verts, _) in enumerate(polys) if len(verts) >= 3]
+    near_all = _near_gaussians([polys[r][0] for r in live], [regions[r].weights for r in live],
+                               centres, _FAR * sigma)
     pe, pk, pw, ea, eb, e_reg, e_lab = [], [], [], [], [], [], []
     n_edges = 0
-    for r, (verts, labels) in enumerate(polys):
-        if len(verts) < 3:
-            continue
+    for r, near in zip(live, near_all, strict=True):
+        verts, labels = polys[r]
         w = regions[r].weights
-        near = np.flatnonzero((w > 0.0) & np.all((centres >= verts.min(axis=0) - reach)
-                                                 & (centres <= verts.max(axis=0) + reach),
-                                                 axis=1))
         m = len(verts)
         ea.append(verts)
         eb.append(_successors(verts))
@@ -248,27 +248,52 @@ def _integrate_regions(lower: np.ndarray, upper: np.ndarray, regions: list[_Regi
                            - np.exp(-0.5 * ((li - si) / sigma) ** 2))
     edge_i0 = np.bincount(pe_[inner], weights=i0, minlength=n_edges)
     edge_along = np.bincount(pe_[inner], weights=si * i0 + i1, minlength=n_edges)
-    for r, (verts, _labels) in enumerate(polys):
-        if len(verts) < 3:
-            continue
+    faces_of = _face_moments(ea_, eb_, e_reg_, e_lab_, edge_i0, edge_along, floor,
+                             np.array([r.origin for r in regions]), len(regions))
+    for r in live:
+        verts = polys[r][0]
         mass = float(gauss[r]) + floor * polygon_area(verts)
-        faces: dict[int, tuple[np.ndarray, float]] = {}
-        for e in np.flatnonzero((e_reg_ == r) & (e_lab_ != _BOX_LABEL)):
-            seg = eb_[e] - ea_[e]
-            ell = float(np.sqrt(seg @ seg))
-            if ell <= 1e-15:
-                continue
-            direction = seg / ell
-            plain = float(edge_i0[e]) + floor * ell
-            along = float(edge_along[e]) + floor * 0.5 * ell**2
-            moment = (ea_[e] - regions[r].origin) * plain + direction * along
-            key = int(e_lab_[e])
-            if key in faces:
-                faces[key] = (faces[key][0] + moment, faces[key][1] + plain)
-            else:
-                faces[key] = (moment, plain)
-        out[r] = (mass, faces, verts, by_gaussian[r])
+        out[r] = (mass, faces_of[r], verts, by_gaussian[r])
     return out
+
+
+def _near_gaussians(polygons: list[np.ndarray], weights: list[np.ndarray], centres: np.ndarray,
+                    reach: float) -> list[np.ndarray]:
+    """Per polygon, the Gaussians with weight that lie within `reach` of its bounding box
+    (the others' edge terms are below 1e-14), for all polygons in one pass."""
+    if not polygons:
+        return []
+    lo = np.array([v.min(axis=0) for v in polygons]) - reach
+    hi = np.array([v.max(axis=0) for v in polygons]) + reach
+    inside = ((centres[None, :, :] >= lo[:, None, :])
+              & (centres[None, :, :] <= hi[:, None, :])).all(axis=2)
+    mask = inside & (np.array(weights) > 0.0)
+    return [np.flatnonzero(row) for row in mask]
+
+
+def _face_moments(ea: np.ndarray, eb: np.ndarray, e_reg: np.ndarray, e_lab: np.ndarray,
+                  edge_i0: np.ndarray, edge_along: np.ndarray, floor: float,
+                  origins: np.ndarray, n_regions: int
+                  ) -> list[dict[int, tuple[np.ndarray, float]]]:
+    """Per region, per neighbour label: the face's first moment about the robot's position
+    and its plain integral, from the edges' Gaussian line integrals plus the floor."""
+    faces: list[dict[int, tuple[np.ndarray, float]]] = [{} for _ in range(n_regions)]
+    shared = np.flatnonzero(e_lab != _BOX_LABEL)
+    if not shared.size:
+        return faces
+    seg = eb[shared] - ea[shared]
+    ell = np.sqrt(seg[:, 0] * seg[:, 0] + seg[:, 1] * seg[:, 1])
+    keep = ell > 1e-15
+    shared, seg, ell = shared[keep], seg[keep], ell[keep]
+    plain = edge_i0[shared] + floor * ell
+    along = edge_along[shared] + floor * 0.5 * ell**2
+    moment = ((ea[shared] - origins[e_reg[shared]]) * plain[:, None]
+              + (seg / ell[:, None]) * along[:, None])
+    for reg, key, mom, pl in zip(e_reg[shared].tolist(), e_lab[shared].tolist(), moment,
+                                 plain.tolist(), strict=True):
+        known = faces[reg].get(key)
+        faces[reg][key] = (mom, pl) if known is None else (known[0] + mom, known[1] + pl)
+    return faces
 
 
 def polygon_gaussian_mass(verts: np.ndarray, centres: np.ndarray, weights: np.ndarray,
@@ -411,6 +436,6 @@ def _assemble(
     integrals = np.zeros((len(neighbours), dim))
     index = {int(j): m for m, j in enumerate(ids)}
     for r, j in enumerate(neighbours):
-        sep = float(np.linalg.norm(diff[index[j], :2]))
-        integrals[r] = faces[j][0] / sep
+        d = diff[index[j], :2]
+        integrals[r] = faces[j][0] / math.sqrt(d @ d)  # (np.linalg.norm's own arithmetic)
     return Cell(float(mass), neighbours, integrals, polygon, source)

@@ -489,9 +489,9 @@ class KinematicWorld:
         t, everyone = s.t, s.everyone
         broadcasts, memo, asked = s.broadcasts, s.a_team.memo, s.a_team.asked
         self._prefetch_regions()
-        # what an assembler takes from a broadcast is all in its version, but for where its
-        # sender is (its failure detector would only judge from an older sighting)
-        said = tuple([(b.id, b.version) for b in broadcasts])
+        # what an assembler takes from a broadcast is all in its peer version, but for where
+        # its sender is (its failure detector would only judge from an older sighting)
+        said = tuple([(b.id, b.peer_version) for b in broadcasts])
         out: list[AssemblerObservation | None] = []
         for i, (agent, body) in enumerate(zip(s.assemblers, s.bodies, strict=True)):
             if everyone:
