@@ -35,6 +35,9 @@ from trussim.models.truss import Truss
 #: grows its part of the structure toward the unbuilt regions of its neighbours, which can
 #: only start once the structure reaches them.
 DEMAND_SCALE_PER_LINK = 1.5
+#: s: a promised part not handed over by then is no longer counted on (its deliverer may
+#: have failed with it). Many times a delivery trip and an assembly in either world.
+PROMISE_TIMEOUT = 300.0
 
 
 class AssemblerAgent:
@@ -87,6 +90,8 @@ class AssemblerAgent:
         self._peer_key: tuple | None = None
         self._peer_version = 0
         self.promised: dict[int, str] = {}  # deliverer id -> part type on its way
+        self._promised_at: dict[int, float] = {}  # ... and when it was promised
+        self._promise_deadline = np.inf  # when the oldest promise is overdue
         self._promises = 0  # changes to `promised` so far
         self.held: str | None = None
         self.task: int | None = None  # slot being assembled
@@ -281,18 +286,37 @@ class AssemblerAgent:
     def work_position(self, slot: int) -> np.ndarray:
         return self.truss.slots[slot].position[: self.dim].copy()
 
-    def _listen(self, obs: AssemblerObservation) -> tuple[AssemblerBroadcast, ...]:
-        """Messages, news of its own hands, and what the team says; its partition follows."""
+    def wake_at(self) -> float:
+        """When it wants to be asked again though nothing it hears changes (a world that
+        asks only on change asks it then): a missing neighbour to judge, a promise overdue."""
+        return min(self.roster.deadline, self._promise_deadline)
+
+    def _read_messages(self, obs: AssemblerObservation) -> None:
+        """Promises and their cancellations; a promise unkept for PROMISE_TIMEOUT is
+        dropped (its deliverer may have failed with the part)."""
         for msg in obs.inbox:
             self._promises += 1
             if msg.cancel:
                 self.promised.pop(msg.sender, None)
             else:
                 self.promised[msg.sender] = msg.part_type
+                self._promised_at[msg.sender] = obs.time
+        if obs.time + TICK_SLACK >= self._promise_deadline:
+            for sender in [j for j in self.promised
+                           if self._promised_at[j] + PROMISE_TIMEOUT <= obs.time + TICK_SLACK]:
+                del self.promised[sender]
+                self._promises += 1
+        self._promise_deadline = min([self._promised_at[j] + PROMISE_TIMEOUT
+                                      for j in self.promised], default=np.inf)
+
+    def _hear_team(self, obs: AssemblerObservation) -> bool:
+        """What the team says; True if its partition has news (centres, masses, flags, the
+        team itself)."""
         raw = obs.heard
         ids = tuple([b.id for b in raw])
         versions = tuple([b.peer_version for b in raw])
-        news = False  # for its partition: centres, masses, flags or the team changed
+        team = self.roster.team
+        news = False
         if ids != self._heard_ids or versions != self._heard_versions:
             # (when only where robots are has changed, there is nothing to take in)
             covers = tuple([b.cover_version for b in raw])
@@ -302,13 +326,23 @@ class AssemblerAgent:
                 self.roster.hear(obs.time, obs.position, raw)
             else:
                 self.roster.still_hears(obs.time, obs.position, raw)
-            team = self.roster.team
-            self._heard = tuple([b for b in raw if b.id in team])
-            self._learn_placed(self._heard)
-            self.claimed = frozenset([b.task for b in self._heard if b.task is not None])
-            self._remember(self._heard)
         else:
             self.roster.still_hears(obs.time, obs.position, raw)
+            if self.roster.team is team:
+                return False
+            news = True  # (a missing neighbour judged failed)
+        news = news or self.roster.team is not team
+        team = self.roster.team
+        self._heard = tuple([b for b in raw if b.id in team])
+        self._learn_placed(self._heard)
+        self.claimed = frozenset([b.task for b in self._heard if b.task is not None])
+        self._remember(self._heard)
+        return news
+
+    def _listen(self, obs: AssemblerObservation) -> tuple[AssemblerBroadcast, ...]:
+        """Messages, news of its own hands, and what the team says; its partition follows."""
+        self._read_messages(obs)
+        news = self._hear_team(obs)
         heard = self._heard
         if obs.received_from is not None:
             self._promises += 1

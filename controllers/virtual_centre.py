@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -30,6 +30,12 @@ from trussim.controllers.voronoi import Cell
 
 #: A coverage tick is due this close to its time (ticks fall on sums of dt).
 TICK_SLACK = 1e-9
+#: s: a neighbour unheard for this long, that could not have driven out of range meanwhile,
+#: has failed. Five of the physics world's 0.1 s decisions (a missed message or two is no
+#: failure), short beside the minutes a region's work takes; it costs 2 * max_speed *
+#: FAILURE_TIMEOUT of range (1 m at the kinematic 1 m/s: a robot that falls silent nearer the
+#: edge of everyone's range than that is missed by no one until someone comes closer).
+FAILURE_TIMEOUT = 0.5
 
 
 class Announcement(Protocol):
@@ -58,10 +64,15 @@ class Roster:
     own: int
     comm_range: float
     max_speed: float
+    timeout: float = FAILURE_TIMEOUT
     team: frozenset[int] = frozenset()
     gone: frozenset[int] = frozenset()
     #: when it last heard, whom, and where it was itself then
     _last: tuple = (0.0, (), np.zeros(2))
+    #: robots no longer heard that could not have left: (since when, last word, own
+    #: position when it was last heard)
+    _missing: dict = field(default_factory=dict)
+    deadline: float = math.inf  # when the first of those is due to be judged
 
     def __post_init__(self) -> None:
         self.team = frozenset({self.own})
@@ -75,6 +86,8 @@ class Roster:
         last_time, last_heard, last_position = self._last
         if here != tuple(b.id for b in last_heard):  # someone fell silent or came in range
             self._detect(time, here, last_time, last_heard, last_position)
+        if self._missing:
+            self._judge(time, here)
         self._last = (time, heard, position)
         gone, team = self.gone, self.team
         for b in heard:
@@ -90,20 +103,41 @@ class Roster:
                     heard: Sequence[Announcement]) -> None:
         """The same robots heard again (nothing new in what they say): when and where."""
         self._last = (time, heard, position)
+        if time + TICK_SLACK >= self.deadline:
+            before = self.gone
+            self._judge(time, tuple(b.id for b in heard))
+            if self.gone is not before:
+                self.team = self.team - self.gone
 
     def _detect(self, time: float, here: tuple[int, ...], last_time: float,
                 last_heard: Sequence[Announcement], last_position: np.ndarray) -> None:
-        """Robots no longer heard that could not have driven out of range since."""
+        """Robots no longer heard that could not have driven out of range since: missing,
+        to be judged once they have been unheard for the timeout."""
         for b in last_heard:
-            if b.id in here:
-                continue
-            d = math.hypot(float(b.position[0] - last_position[0]),
-                           float(b.position[1] - last_position[1]))
-            # (both robots may have driven apart at their top speed since it said where it
-            # was, which is no later than when this robot last heard it)
-            since = time - min(last_time, b.said_at)
-            if d + 2.0 * self.max_speed * since < self.comm_range:
-                self.gone = self.gone | {b.id}
+            if b.id not in here and b.id not in self._missing and self._within(
+                    b, last_position, time + self.timeout - min(last_time, b.said_at)):
+                self._missing[b.id] = (time, b, last_position, min(last_time, b.said_at))
+        self.deadline = min([m[0] + self.timeout for m in self._missing.values()],
+                            default=math.inf)
+
+    def _within(self, b: Announcement, position: np.ndarray, since: float) -> bool:
+        """Robot b, last heard at distance d, must still be in range `since` seconds after it
+        said where it was (both may have driven apart at top speed meanwhile)."""
+        d = math.hypot(float(b.position[0] - position[0]), float(b.position[1] - position[1]))
+        return d + 2.0 * self.max_speed * since < self.comm_range
+
+    def _judge(self, time: float, here: tuple[int, ...]) -> None:
+        """Missing robots heard again are not missing; those unheard for the timeout that
+        must still be in range have failed."""
+        for j, (since, b, position, said) in list(self._missing.items()):
+            if j in here:
+                del self._missing[j]
+            elif time + TICK_SLACK >= since + self.timeout:
+                del self._missing[j]
+                if self._within(b, position, time - said):
+                    self.gone = self.gone | {j}
+        self.deadline = min([m[0] + self.timeout for m in self._missing.values()],
+                            default=math.inf)
 
 
 def _by_id(b: Announcement) -> int:

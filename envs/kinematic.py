@@ -44,7 +44,14 @@ from trussim.envs.coverage_run import (
     initial_deployment,
     unsettled_reason,
 )
-from trussim.envs.ledger import PartLedger
+from trussim.envs.failures import (
+    Failure,
+    RobotKind,
+    check_failures,
+    failure_summary,
+    random_failures,
+)
+from trussim.envs.ledger import CARRIED, HELD, PartLedger
 from trussim.envs.runner import Interrupt
 from trussim.envs.summary import BuildFacts, EventLog, shared_summary
 from trussim.envs.trace import (
@@ -81,6 +88,10 @@ class KinematicConfig:
     coverage_steps: int = 3000  # ticks of the coverage controller at most
     max_retries: int = 3  # new targets a deliverer tries before returning a part
     order: str = "auto"  # "connected", "free", or "auto" (see construction.BUILD_ORDERS)
+    #: robots that fail, and when (s of simulated time: see envs.failures)
+    failures: tuple[Failure, ...] = ()
+    fail_random: int = 0  # this many assemblers more fail at random times (envs.failures)
+    spares: int = 0  # extra parts of each type in the depot
 
     def __post_init__(self) -> None:
         checks = {
@@ -92,6 +103,7 @@ class KinematicConfig:
             "max_time": self.max_time > 0,
             "coverage_steps": self.coverage_steps >= 0,
             "max_retries": self.max_retries >= 0,
+            "spares": self.spares >= 0,
         }
         for name, ok in checks.items():
             if not ok:
@@ -102,6 +114,12 @@ class KinematicConfig:
                               f"{', '.join(POLICIES)}")
         if self.dim not in (2, 3):
             raise ConfigError(f"dim must be 2 or 3, got {self.dim}")
+        object.__setattr__(self, "failures", check_failures(
+            list(self.failures), self.assemblers, self.deliverers, self.max_time))
+        if not 0 <= self.fail_random <= self.assemblers - sum(
+                f.kind is RobotKind.ASSEMBLER for f in self.failures):
+            raise ConfigError(f"--fail-random {self.fail_random}: choose 0 to the number of "
+                              f"assemblers not already set to fail")
 
 
 def depot_position(density: Density) -> np.ndarray:
@@ -164,6 +182,7 @@ class EventKind(StrEnum):
     HANDOVER = "handover"
     ASSEMBLING = "assembling"
     PLACED = "placed"
+    FAILED = "failed"  # a robot stopped for good (what it held is lost)
 
 
 class Action(StrEnum):
@@ -273,6 +292,13 @@ class BuildState:
     tick: int = 0  # coverage ticks so far (a tick is due at tick * dt)
     silent: dict[int, float] = field(default_factory=dict)  # assembler: from when unheard
     quiet: frozenset[int] = frozenset()  # assemblers unheard now
+    d_silent: dict[int, float] = field(default_factory=dict)  # deliverer: from when stopped
+    d_quiet: frozenset[int] = frozenset()  # deliverers stopped now
+    failures: list[dict] = field(default_factory=list)  # what each failure did, as it went
+    short: str | None = None  # why the structure can no longer be finished (parts lost)
+    #: a failure is due now: first a round in which everyone hears everyone where they are
+    #: (robots broadcast all the time; the world otherwise asks only on change)
+    failing: bool = False
     news: bool = False  # an assembler's broadcast changed this round
     prefetched: tuple | None = None  # the centres the regions were last prefetched for
 
@@ -307,7 +333,7 @@ class KinematicWorld:
         self.types = truss.part_types
         self.depot = depot_position(self.density)
         self._depot_bytes = self.depot.tobytes()  # a deliverer is at the depot: these bytes
-        self.ledger = PartLedger(truss, self.types)
+        self.ledger = PartLedger(truss, self.types, config.spares)
         self._names = tuple([f"assembler{i}" for i in range(config.assemblers)]
                             + [f"deliverer{j}" for j in range(config.deliverers)])
         #: no placement for this long while robots work is a livelock: a hundred trips
@@ -319,6 +345,9 @@ class KinematicWorld:
                                                   + config.assembly_time))
         self.state: BuildState | None = None  # from begin()
         self._silences: dict[int, float] = {}  # assembler: from when (`silence`)
+        self._stops: dict[int, float] = {}  # deliverer: from when
+        for f in config.failures:
+            self.fail_robot(f.robot, f.at)
 
     # -- the run --------------------------------------------------------------------------
     def run(self, *, interrupt: Interrupt | None = None,
@@ -340,6 +369,21 @@ class KinematicWorld:
             raise ConfigError(f"no assembler {assembler}: the team has "
                               f"{self.config.assemblers} (0-{self.config.assemblers - 1})")
         self._silences[assembler] = float(at)
+
+    def fail_robot(self, robot: str, at: float) -> None:
+        """Robot `robot` ("assembler1", "deliverer0") fails at time `at` (s): it stops where
+        it is, says and does nothing more, and what it holds is lost. No agent is told."""
+        teams = {"assembler": self.config.assemblers, "deliverer": self.config.deliverers}
+        kind = next((k for k in teams if robot.startswith(k)), "")
+        index = robot[len(kind):]
+        if not kind or not index.isdigit() or not 0 <= int(index) < teams[kind]:
+            raise ConfigError(f"no robot {robot!r}: the team is assembler0-assembler"
+                              f"{self.config.assemblers - 1} and deliverer0-deliverer"
+                              f"{self.config.deliverers - 1}")
+        if kind == "assembler":
+            self.silence(int(index), at)
+        else:
+            self._stops[int(index)] = float(at)
 
     def begin(self) -> Step:
         """The agents at the deployment row, the deliverers at the depot; the first coverage
@@ -363,7 +407,7 @@ class KinematicWorld:
             broadcasts=[a.broadcast(b.mover.position)
                         for a, b in zip(assemblers, bodies, strict=True)],
             a_team=_Team(assemblers, False), d_team=_Team(deliverers, True),
-            silent=dict(self._silences))
+            silent=dict(self._silences), d_silent=dict(self._stops))
         return GO_ON
 
     def agents(self, team: Team) -> list:
@@ -382,6 +426,9 @@ class KinematicWorld:
         deliverers hear next. A silent assembler does nothing and is heard by no one."""
         s = self.state
         if team is Team.DELIVERERS:
+            for j in s.d_quiet:
+                commands[j] = Command()
+                s.d_team.memo[j] = None
             s.d_team.keep(commands)
             return
         for i in s.quiet:
@@ -431,6 +478,8 @@ class KinematicWorld:
             float(self.density.weights.mean()), max(rec.count_deviations, default=None))
         summary = shared_summary(facts, reason is None, reason)
         summary["coverage_settled"] = bool(coverage.settled)
+        summary.update(failure_summary(s.failures, rec.rows, s.silent, cfg.assemblers,
+                                       self.ledger.spares))
         timing = {"wall_s": wall, "coverage_wall_s": first.wall,
                   "construction_wall_s": wall - first.wall,
                   "events": len(rec.log.events)}
@@ -456,9 +505,6 @@ class KinematicWorld:
         yield Quantity("goal", names, np.array(goals))
         yield Quantity("mass", names[:self.config.assemblers],
                        np.array([a.mass for a in s.assemblers]))
-
-    def fail_robot(self, robot: str) -> None:
-        raise ConfigError(f"cannot fail {robot}: robot failures are not simulated yet")
 
     # -- observations -----------------------------------------------------------------------
     def _hear(self) -> None:
@@ -487,6 +533,9 @@ class KinematicWorld:
             self._hear()
         s.before = [a.state for a in s.everybody]
         t, everyone = s.t, s.everyone
+        if s.failing:  # (everyone hears where everyone is now, and says so)
+            s.broadcasts = [b if i in s.quiet else b.moved_to(s.bodies[i].mover.position.copy(), t)
+                            for i, b in enumerate(s.broadcasts)]
         broadcasts, memo, asked = s.broadcasts, s.a_team.memo, s.a_team.asked
         self._prefetch_regions()
         # what an assembler takes from a broadcast is all in its peer version, but for where
@@ -504,8 +553,10 @@ class KinematicWorld:
                 out.append(None)
                 continue
             m = body.mover
-            # an assembler still covering is asked at every instant (it knows its ticks)
-            tick = t if broadcasts[i].covering else None
+            # an assembler still covering is asked at every instant (it knows its ticks), and
+            # one whose own timer is due (a neighbour missed, a promise overdue)
+            tick = t if (broadcasts[i].covering or s.failing
+                         or agent.wake_at() <= t + 1e-9) else None
             sig = (m.position.tobytes(), _bytes(m.goal), body.held, body.received_from,
                    body.placed_slot, near_ids, tick)
             if not body.inbox and memo[i] is not None and memo[i][0] == sig:
@@ -547,6 +598,9 @@ class KinematicWorld:
             ids_all = tuple(map(id, broadcasts))
         out: list[DelivererObservation | None] = []
         for j, (agent, m) in enumerate(zip(s.deliverers, s.d_movers, strict=True)):
+            if j in s.d_quiet:
+                out.append(None)
+                continue
             if everyone:
                 heard, near_ids = heard_all, ids_all
             else:
@@ -652,6 +706,18 @@ class KinematicWorld:
         time is up."""
         s, cfg, ledger = self.state, self.config, self.ledger
         self._watch_first_coverage()
+        if s.failures:
+            self._watch_detection()
+        if s.short is not None:
+            return Step(True, s.short)
+        if s.failing:  # the round before the failure has been heard: it takes effect
+            s.failing = False
+            self._silence_due()
+            self._record_frame()
+            if len(s.quiet) == len(s.assemblers):
+                return Step(True, f"every assembler failed (the last at t = {s.t:.1f} s): "
+                                  "no robot is left to build")
+            return GO_ON
         if s.first.done and s.first.end == s.t and (why := self._partition_reason()):
             return Step(True, why)  # regions that overlap: no build can follow from that
         speed = cfg.speed
@@ -661,7 +727,10 @@ class KinematicWorld:
                        if k >= len(follow) or not follow[k]], default=np.inf)
         dt_done = min(b.busy_until for b in s.bodies) - s.t
         t_tick, t_silence = self._next_tick(), min(
-            [at for i, at in s.silent.items() if i not in s.quiet], default=np.inf)
+            [at for i, at in s.silent.items() if i not in s.quiet]
+            + [at for j, at in s.d_silent.items() if j not in s.d_quiet], default=np.inf)
+        t_tick = min(t_tick, min([a.wake_at() for i, a in enumerate(s.assemblers)
+                                  if i not in s.quiet], default=np.inf))
         dt = min(dt_move, dt_done, t_tick - s.t, t_silence - s.t)
         if not np.isfinite(dt):
             stock = dict(zip(self.types, ledger.stock(), strict=True))
@@ -673,13 +742,14 @@ class KinematicWorld:
         for m in s.movers:
             m.advance(dt, speed)
         s.moved = True
+        s0 = s.t
         # (ticks and silences at their exact times: sums of dt would drift off them)
         s.t = t_tick if dt == t_tick - s.t else (t_silence if dt == t_silence - s.t
                                                  else s.t + dt)
         for i, body in enumerate(s.bodies):
             if body.busy_until <= s.t + 1e-12:
                 self._place(i, body)
-        self._silence_due()
+        s.failing = dt == t_silence - s0
         self._record_frame()
         return GO_ON
 
@@ -693,13 +763,44 @@ class KinematicWorld:
         return s.tick * dt if covering else np.inf
 
     def _silence_due(self) -> None:
+        """Robots whose failure is due stop; what they held or carried is lost."""
         s = self.state
         for i, at in s.silent.items():
             if i not in s.quiet and at <= s.t + 1e-12:
                 s.quiet = s.quiet | {i}
-                s.bodies[i].busy_until = math.inf  # a silent robot finishes nothing
-                s.bodies[i].mover.goal = None
-                s.moved = True
+                body = s.bodies[i]
+                body.busy_until = math.inf  # a silent robot finishes nothing
+                body.mover.goal = None
+                lost = self.ledger.lose(HELD, i) if body.held is not None else None
+                body.held = body.task = None
+                body.inbox = []
+                self._failed(f"assembler{i}", lost, s.assemblers[i].state)
+        for j, at in s.d_silent.items():
+            if j not in s.d_quiet and at <= s.t + 1e-12:
+                s.d_quiet = s.d_quiet | {j}
+                s.d_movers[j].goal = None
+                lost = self.ledger.lose(CARRIED, j)
+                self._failed(f"deliverer{j}", lost, s.deliverers[j].state)
+
+    def _failed(self, robot: str, lost: int | None, state: Enum) -> None:
+        s = self.state
+        s.moved = True
+        s.failures.append({"robot": robot, "at": round(s.t, 9), "state": state.value,
+                           "lost_part": lost, "detected_at": None})
+        self._event(EventKind.FAILED, robot=robot, state=state.value, lost_part=lost)
+        if lost is not None and (why := self.ledger.shortfall()) is not None:
+            s.short = why
+
+    def _watch_detection(self) -> None:
+        """For the record: when a surviving assembler first counted a failed one gone (the
+        world reads this; no agent is told anything)."""
+        s = self.state
+        for f in s.failures:
+            if f["detected_at"] is None and f["robot"].startswith("assembler"):
+                i = int(f["robot"][len("assembler"):])
+                if any(i in a.roster.gone for k, a in enumerate(s.assemblers)
+                       if k not in s.quiet):
+                    f["detected_at"] = round(s.t, 9)
 
     def _watch_first_coverage(self) -> None:
         """At the end of an instant: a coverage tick's row of the first coverage, or its end
@@ -711,12 +812,24 @@ class KinematicWorld:
         if all(a.state is not AssemblerState.IDLE for a in s.assemblers):
             first.end = s.t
             first.wall = time.perf_counter() - self._wall0
+            self._draw_failures()
             self._record_coverage()
             s.record.initial_deviation = demand_deviation(s.assemblers)
             return
         dt = self.coverage.params.dt
         if abs(s.t - round(s.t / dt) * dt) <= 1e-9:
             self._record_coverage()
+
+    def _draw_failures(self) -> None:
+        """`fail_random` assemblers not already set to fail, at random times into the
+        construction that starts now (from the failure stream of the run's own seed)."""
+        cfg, s = self.config, self.state
+        if not cfg.fail_random:
+            return
+        spared = [i for i in range(cfg.assemblers) if i not in s.silent]
+        seed = self.rng.bit_generator.seed_seq.entropy
+        for f in random_failures(cfg.fail_random, len(spared), seed, start=s.t):
+            s.silent[spared[f.index]] = f.at
 
     def _record_coverage(self) -> None:
         s = self.state

@@ -18,17 +18,22 @@ class ConservationError(InternalError):
 
 
 class PartLedger:
-    """One part per slot of the structure, interchangeable within its type."""
+    """One part per slot of the structure, interchangeable within its type, and `spares`
+    more of each type (parts `total` onwards: they make up for parts lost with a failed
+    robot)."""
 
-    def __init__(self, truss: Truss, types: tuple[str, ...]):
+    def __init__(self, truss: Truss, types: tuple[str, ...], spares: int = 0):
         self.types = types
-        self.part_type = np.array([types.index(s.part_type) for s in truss.slots])
-        self.total = int(self.part_type.size)
-        self.status = np.full(self.total, DEPOT, dtype=np.int8)
-        self.holder = np.full(self.total, -1, dtype=np.int32)
-        self.slot = np.full(self.total, -1, dtype=np.int32)
+        self.slot_type = np.array([types.index(s.part_type) for s in truss.slots], dtype=int)
+        self.total = int(self.slot_type.size)  # slots to fill
+        self.spares = int(spares)
+        self.part_type = np.concatenate([self.slot_type,
+                                         np.repeat(np.arange(len(types)), self.spares)])
+        n_parts = int(self.part_type.size)
+        self.status = np.full(n_parts, DEPOT, dtype=np.int8)
+        self.holder = np.full(n_parts, -1, dtype=np.int32)
+        self.slot = np.full(n_parts, -1, dtype=np.int32)
         self.slot_placed = np.zeros(self.total, dtype=bool)
-        self.slot_type = self.part_type.copy()
         # who has what, kept in step with `status`/`holder` (check() compares them): the
         # worlds ask these at every round, a scan of every part each time was their hot spot
         self._by_holder: dict[int, dict[int, int]] = {CARRIED: {}, HELD: {}}
@@ -134,6 +139,19 @@ class PartLedger:
 
     def all_placed(self) -> bool:
         return bool(self.slot_placed.all())
+
+    def shortfall(self) -> str | None:
+        """Why the structure can no longer be finished (a type with fewer parts left in the
+        depot and on robots than it has empty slots), or None."""
+        alive = (self.status == DEPOT) | (self.status == CARRIED) | (self.status == HELD)
+        have = np.bincount(self.part_type[alive], minlength=len(self.types))
+        need = np.bincount(self.slot_type[~self.slot_placed], minlength=len(self.types))
+        short = [f"{t} ({need[k]} slots, {have[k]} parts)" for k, t in enumerate(self.types)
+                 if have[k] < need[k]]
+        if not short:
+            return None
+        return (f"out of parts: {self.lost_count()} lost with failed robots and "
+                f"{self.spares} spares of each type; short of {', '.join(short)}")
 
     def counts(self) -> dict[str, int]:
         return {name: int((self.status == k).sum()) for k, name in enumerate(STATUS_NAMES)}

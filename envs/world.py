@@ -99,8 +99,9 @@ class World(Protocol):
         """Every position, mass, command and state value the run depends on."""
         ...
 
-    def fail_robot(self, robot: str) -> None:
-        """Take a robot out of the build (Section IV of the paper; not yet simulated)."""
+    def fail_robot(self, robot: str, at: float) -> None:
+        """Robot `robot` fails at time `at` (s): it stops, says nothing more, and loses what
+        it holds (Sec. IV-A). Only the world knows; its neighbours find out themselves."""
         ...
 
     def finish(self, reason: str | None):

@@ -10,7 +10,7 @@ import pytest
 from trussim.controllers.assembler import AssemblerAgent
 from trussim.controllers.coverage import EqualMassCoverage
 from trussim.controllers.deliverer import DelivererAgent
-from trussim.controllers.virtual_centre import Roster
+from trussim.controllers.virtual_centre import FAILURE_TIMEOUT, Roster
 from trussim.controllers.voronoi import (
     polygon_gaussian_mass,
     polygon_gaussian_masses,
@@ -70,21 +70,31 @@ def test_roster_learns_the_team_by_messages_and_a_silent_neighbour_leaves_it():
     assert r.size == 1
     r.hear(0.0, me, [Said(1, [1.0, 0.0], {1, 2, 3}), Said(4, [4.85, 0.0], {4})])
     assert r.team == {0, 1, 2, 3, 4}  # 2 and 3 it knows of from robot 1 alone
-    # 0.1 s later neither is heard: robot 1, 1 m away, and it cannot have driven 4 m apart in
-    # 0.1 s; robot 4 may just have left the range
+    # 0.1 s later neither is heard: robot 1, 1 m away, cannot drive 4 m apart by the timeout,
+    # so it is missing, and failed once unheard for the timeout; robot 4 may just have left
     r.hear(0.1, me, [])
-    assert r.gone == {1} and r.team == {0, 2, 3, 4}
+    assert r.gone == frozenset() and r.deadline == pytest.approx(0.1 + FAILURE_TIMEOUT)
+    r.still_hears(0.1 + FAILURE_TIMEOUT, me, [])
+    assert r.gone == {1} and r.team == {0, 2, 3, 4} and r.deadline == np.inf
+    # a missing robot heard again before the timeout is not missing
+    r3 = Roster(0, comm_range=5.0, max_speed=1.0)
+    r3.hear(0.0, me, [Said(1, [1.0, 0.0])])
+    r3.hear(0.1, me, [])
+    r3.hear(0.2, me, [Said(1, [1.0, 0.0], said_at=0.2)])
+    r3.still_hears(0.1 + FAILURE_TIMEOUT, me, [Said(1, [1.0, 0.0], said_at=0.2)])
+    assert r3.gone == frozenset() and r3.deadline == np.inf
     # nor is a robot missed that said where it was long before it was last heard: it may
     # have driven off since it said so
     r2 = Roster(0, comm_range=5.0, max_speed=1.0)
     r2.hear(10.0, me, [Said(1, [1.0, 0.0], said_at=8.0)])
     r2.hear(10.1, me, [])
+    r2.still_hears(10.1 + FAILURE_TIMEOUT, me, [])
     assert r2.gone == frozenset()
     # what a neighbour knows failed spreads the same way
-    r.hear(0.2, me, [Said(2, [2.0, 0.0], {2, 3}, gone={3})])
+    r.hear(2.0, me, [Said(2, [2.0, 0.0], {2, 3}, gone={3})])
     assert r.team == {0, 2, 4} and r.gone == {1, 3}
     # nor does it take back a member it knows failed, nor itself
-    r.hear(0.3, me, [Said(2, [2.0, 0.0], {0, 1, 2, 3}, gone={0})])
+    r.hear(2.1, me, [Said(2, [2.0, 0.0], {0, 1, 2, 3}, gone={0})])
     assert r.team == {0, 2, 4} and 0 not in r.gone
 
 
@@ -117,7 +127,7 @@ def test_short_hearing_places_every_slot_once(truss, seed):
 
 
 def test_partition_rebalances_when_a_robot_falls_silent(truss):
-    cfg = KinematicConfig(assemblers=6, deliverers=6, max_time=400.0)
+    cfg = KinematicConfig(assemblers=6, deliverers=6, max_time=400.0, spares=1)
     world = KinematicWorld(truss, cfg, np.random.default_rng(0))
     world.silence(2, at=120.0)
     result = world.run()
@@ -127,7 +137,7 @@ def test_partition_rebalances_when_a_robot_falls_silent(truss):
     before = (t > 100.0) & (t < 120.0)
     assert np.abs(masses[before] - 1.0).max() < 0.05 and H[before].max() < 0.01
     # its neighbours take its region at once (H, of the five, jumps: the paper's Fig. 6) ...
-    assert H[(t >= 120.0) & (t < 121.0)].max() > 0.05
+    assert H[(t >= 120.0) & (t < 121.0)].max() > 0.05  # (found missing 0.5 s later)
     after = t > 180.0  # ... and within a minute the five share Q equally again
     assert after.any()
     assert np.abs(masses[after][:, live] - 1.0).max() < 0.05 and H[after].max() < 0.01

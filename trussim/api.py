@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -16,6 +16,7 @@ from trussim.controllers.construction import BUILD_ORDERS
 from trussim.controllers.coverage import EqualMassCoverage, relative_spread
 from trussim.controllers.deliverer import POLICIES
 from trussim.envs.coverage_run import initial_deployment, run_coverage
+from trussim.envs.failures import Failure, parse_failure
 from trussim.envs.final_pose import write_final_pose
 from trussim.envs.kinematic import KinematicConfig, KinematicWorld, depot_position
 from trussim.envs.runfolder import (
@@ -125,11 +126,14 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
                max_time: float | None = None,
                out: str | os.PathLike | None = None,
                limits: Limits | Mapping[str, int] | None = None,
-               physics_params: PhysicsParams | None = None) -> BuildPlan:
+               physics_params: PhysicsParams | None = None,
+               failures: Sequence[str | Failure] = (), fail_random: int = 0,
+               spares: int = 0) -> BuildPlan:
     """Check every argument of :func:`build` (cheap ones first, the structure, then the
     output folder), so that bad input is refused before any work: nothing is written."""
     limits = make_limits(limits)
     world = str(checks.choice("--world", world, WORLDS))
+    failing = _failures(world, failures, fail_random, spares)
     given = {"assembly_time": assembly_time, "speed": speed, "dim": dim}
     if world == "physics":
         for name, flag in KINEMATIC_ONLY.items():
@@ -163,7 +167,7 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
                                else physics_params)
     else:
         config = KinematicConfig(
-            **common, max_time=100_000.0 if max_time is None else max_time,
+            **common, **failing, max_time=100_000.0 if max_time is None else max_time,
             assembly_time=5.0 if assembly_time is None else checks.number(
                 "--assembly-time", assembly_time, checks.BOUNDS["--assembly-time"], True),
             speed=1.0 if speed is None else checks.number("--speed", speed,
@@ -176,6 +180,21 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
     return BuildPlan(truss, world, seed, config, None if out is None else check_out_dir(out))
 
 
+def _failures(world: str, failures: Sequence[str | Failure], fail_random: object,
+              spares: object) -> dict:
+    """The failure schedule's arguments, checked but for the robots and times (the config
+    checks those against the team and --max-time)."""
+    if isinstance(failures, str):
+        failures = (failures,)
+    schedule = tuple(f if isinstance(f, Failure) else parse_failure(f) for f in failures)
+    fail_random = checks.integer("--fail-random", fail_random, 0, checks.BOUNDS["--robots"])
+    spares = checks.integer("--spares", spares, 0, checks.BOUNDS["--spares"])
+    if world == "physics" and (schedule or fail_random or spares):
+        raise ConfigError("--fail, --fail-random and --spares are simulated in the kinematic "
+                          "world only so far; use --world kinematic")
+    return {"failures": schedule, "fail_random": fail_random, "spares": spares}
+
+
 def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
           world: str = "kinematic", assemblers: int = 4, deliverers: int = 4,
           assembly_time: float | None = None, speed: float | None = None,
@@ -184,8 +203,14 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
           out: str | os.PathLike | None = None,
           progress: Callable[[float], None] | None = None,
           limits: Limits | Mapping[str, int] | None = None,
-          physics_params: PhysicsParams | None = None) -> dict:
+          physics_params: PhysicsParams | None = None,
+          failures: Sequence[str | Failure] = (), fail_random: int = 0,
+          spares: int = 0) -> dict:
     """Build a structure and return its summary; with `out`, also write the run folder.
+
+    `failures` ("assembler:1@300", ...), `fail_random` (that many assemblers fail at random
+    times, :mod:`trussim.envs.failures`) and `spares` (extra parts of each type) are the
+    kinematic world's for now.
 
     `max_time` defaults to 100000 s in the kinematic world and 3600 s in the physics world;
     `assembly_time` (5 s), `speed` (1 m/s) and `dim` (2) are the kinematic world's and are
@@ -197,7 +222,8 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
     plan = plan_build(structure, world=world, assemblers=assemblers, deliverers=deliverers,
                       assembly_time=assembly_time, speed=speed, comm_range=comm_range,
                       policy=policy, order=order, dim=dim, seed=seed, max_time=max_time,
-                      out=out, limits=limits, physics_params=physics_params)
+                      out=out, limits=limits, physics_params=physics_params,
+                      failures=failures, fail_random=fail_random, spares=spares)
     return run_build(plan, checks.callback("progress", progress))  # type: ignore[arg-type]
 
 

@@ -19,7 +19,8 @@ MAX_SEED = 2**63 - 1
 #: Upper bounds of the numeric flags: far beyond any sensible run, but finite, so that a
 #: 1e300 never reaches the arithmetic of a world.
 BOUNDS = {"--assembly-time": 1e6, "--speed": 100.0, "--comm-range": 1e6,
-          "--max-time": 1e7, "--physics-max-time": 1e5, "--max-steps": 100_000}
+          "--max-time": 1e7, "--physics-max-time": 1e5, "--max-steps": 100_000,
+          "--robots": 10_000, "--spares": 10_000}
 
 
 def _shown(value: object) -> str:

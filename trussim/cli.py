@@ -120,6 +120,13 @@ def make_parser() -> argparse.ArgumentParser:
     build.add_argument("--out", metavar="DIR",
                        help="run folder, new, empty or an earlier run's (default: "
                             "runs/<structure>-<world>-s<seed>, the name reduced to [A-Za-z0-9._-])")
+    build.add_argument("--fail", action="append", default=[], metavar="KIND:INDEX@SECONDS",
+                       help="a robot fails at that simulated time, e.g. assembler:1@300 or "
+                            "deliverer:0@200 (repeatable; kinematic world)")
+    build.add_argument("--fail-random", default=0, metavar="K",
+                       help="K assemblers fail at random times, 60-400 s into construction")
+    build.add_argument("--spares", default=0, metavar="N",
+                       help="N extra parts of each type in the depot")
     build.add_argument("--json", action="store_true", help="print the summary as JSON")
     build.add_argument("--quiet", action="store_true",
                        help="no progress line on stderr (one updating line on a terminal, "
@@ -246,7 +253,9 @@ def _build(args, out) -> int:
                       comm_range=None if args.comm_range is None else _float(args.comm_range),
                       policy=args.policy,
                       order=args.order, dim=getattr(args, "dim", None), seed=_int(args.seed),
-                      max_time=_float(args.max_time), out=args.out, limits=_limits(args))
+                      max_time=_float(args.max_time), out=args.out, limits=_limits(args),
+                      failures=args.fail, fail_random=_int(args.fail_random),
+                      spares=_int(args.spares))
     run_dir = args.out if args.out is not None else \
         default_run_dir(plan.truss.name, plan.world, plan.seed)
     plan = replace(plan, out=check_out_dir(run_dir))
