@@ -161,7 +161,7 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
     if world == "physics":
         from trussim.envs.physics import PhysicsConfig, PhysicsParams
 
-        config = PhysicsConfig(**common,
+        config = PhysicsConfig(**common, **failing,
                                max_time=3600.0 if max_time is None else float(max_time),
                                params=PhysicsParams() if physics_params is None
                                else physics_params)
@@ -189,9 +189,11 @@ def _failures(world: str, failures: Sequence[str | Failure], fail_random: object
     schedule = tuple(f if isinstance(f, Failure) else parse_failure(f) for f in failures)
     fail_random = checks.integer("--fail-random", fail_random, 0, checks.BOUNDS["--robots"])
     spares = checks.integer("--spares", spares, 0, checks.BOUNDS["--spares"])
-    if world == "physics" and (schedule or fail_random or spares):
-        raise ConfigError("--fail, --fail-random and --spares are simulated in the kinematic "
-                          "world only so far; use --world kinematic")
+    if world == "physics":
+        if spares:
+            raise ConfigError("--spares: the physics world's depot holds one part per slot so "
+                              "far; leave --spares out or use --world kinematic")
+        return {"failures": schedule, "fail_random": fail_random}
     return {"failures": schedule, "fail_random": fail_random, "spares": spares}
 
 
@@ -209,8 +211,8 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
     """Build a structure and return its summary; with `out`, also write the run folder.
 
     `failures` ("assembler:1@300", ...), `fail_random` (that many assemblers fail at random
-    times, :mod:`trussim.envs.failures`) and `spares` (extra parts of each type) are the
-    kinematic world's for now.
+    times, :mod:`trussim.envs.failures`) work in both worlds; `spares` (extra parts of each
+    type) in the kinematic world only for now.
 
     `max_time` defaults to 100000 s in the kinematic world and 3600 s in the physics world;
     `assembly_time` (5 s), `speed` (1 m/s) and `dim` (2) are the kinematic world's and are

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from trussim.controllers.deliverer import POLICIES
+from trussim.envs.failures import Failure, RobotKind, check_failures
 from trussim.envs.physics.params import PhysicsParams
 from trussim.errors import ConfigError
 
@@ -27,6 +28,9 @@ class PhysicsConfig:
     coverage_steps: int = 3000
     max_retries: int = 3
     params: PhysicsParams = field(default_factory=PhysicsParams)
+    #: robots that fail, and when (s of simulated time: see envs.failures)
+    failures: tuple[Failure, ...] = ()
+    fail_random: int = 0  # this many assemblers more fail at random times (envs.failures)
 
     def __post_init__(self) -> None:
         if self.assemblers < 1 or self.deliverers < 1:
@@ -46,3 +50,9 @@ class PhysicsConfig:
                               "choose auto or connected")
         if not isinstance(self.params, PhysicsParams):
             raise ConfigError(f"params must be a PhysicsParams, got {type(self.params).__name__}")
+        object.__setattr__(self, "failures", check_failures(
+            list(self.failures), self.assemblers, self.deliverers, self.max_time))
+        if not 0 <= self.fail_random <= self.assemblers - sum(
+                f.kind is RobotKind.ASSEMBLER for f in self.failures):
+            raise ConfigError(f"--fail-random {self.fail_random}: choose 0 to the number of "
+                              f"assemblers not already set to fail")

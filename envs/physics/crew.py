@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from trussim.envs.ledger import CARRIED, HELD
 from trussim.envs.physics.bodies import Goal
 from trussim.envs.physics.docking import DepotVisit, Docking
 from trussim.envs.physics.handover import GiveOver, Grasp, Handover
@@ -16,7 +17,7 @@ from trussim.envs.physics.navigation import Navigator
 from trussim.envs.physics.orders import Orders
 from trussim.envs.physics.placement import Placement, Placing
 from trussim.envs.physics.structure import Structure
-from trussim.envs.states import StateRecorder
+from trussim.envs.states import StateRecorder, Switch
 from trussim.envs.trace import count_deviation, demand_deviation
 
 if TYPE_CHECKING:
@@ -48,12 +49,16 @@ class Crew:
         self.last_good = (w.data.qpos.copy(), float(w.data.time))
 
     def act(self, a_cmds: list, d_cmds: list) -> None:
-        """Commands to skills, then one tick of every procedure in progress."""
+        """Commands to skills, then one tick of every procedure in progress (a failed
+        robot's skills do nothing)."""
         w = self.world
+        failed = w.failed
         for body, c in zip(w.a_bodies, a_cmds, strict=True):
-            self.orders.assembler(body, c)
+            if body.k not in failed:
+                self.orders.assembler(body, c)
         for body, c in zip(w.d_bodies, d_cmds, strict=True):
-            self.orders.deliverer(body, c, a_cmds)
+            if body.k not in failed:
+                self.orders.deliverer(body, c, a_cmds)
         for body in w.d_bodies:
             p = body.procedure
             if isinstance(p, DepotVisit):
@@ -77,6 +82,8 @@ class Crew:
         w = self.world
         na = len(w.a_bodies)
         for body in w.bodies:
+            if body.k in w.failed:
+                continue
             assembler = body.k < na
             restanding = assembler and w.restanding(body)
             n = body.nav
@@ -87,6 +94,10 @@ class Crew:
                 self.placing.blocked(body)
         ctrl = self.data.ctrl
         for body in w.bodies:
+            if body.k in w.failed:  # (its drive is off: it stands where it stopped)
+                for a_id in body.robot.actuator_ids[:3]:
+                    ctrl[a_id] = 0.0
+                continue
             assembler = body.k < na
             working = assembler and body.procedure is not None and not w.restanding(body)
             v = self.navigator.drive(body, working, body.face if assembler else None)
@@ -94,7 +105,22 @@ class Crew:
                 ctrl[a_id] = val
         t = float(self.data.time)
         for arm in w.arms:
+            if arm.robot.index in w.failed:  # (its joints hold their last command)
+                continue
             for a_id, val in zip(arm.robot.actuator_ids[3:9], arm.step(t), strict=True):
                 ctrl[a_id] = val
         self.recorder.control(ctrl)
 
+    def let_go(self, body, assembler: bool) -> int | None:
+        """A failed robot's hand or cradle lets go: the part falls where it is and is lost
+        (None if it held nothing). A deliverer docking leaves its dock in use: the depot
+        stops offering that dispenser."""
+        w = self.world
+        ledger = w.ledger
+        part = ledger.held_part(body.index) if assembler else ledger.carried_part(body.index)
+        if part is None:
+            return None
+        w.welds.release(w.data, body.weld)
+        self.journal.weld(Switch.RELEASE, body.weld)
+        ledger.lose(HELD if assembler else CARRIED, body.index)
+        return part

@@ -111,6 +111,10 @@ class Handover:
              ) -> bool:
         """One tick of an assembler's grasp; True when the part changed hands this tick."""
         t = self.senses.t
+        if grasp.stage is not GraspStage.RETRACT and \
+                self.ledger.carried_part(cradle.index) != grasp.part:
+            arm.home()  # (the cradle let go of it: its deliverer failed)
+            grasp.stage = GraspStage.RETRACT
         base = self.senses.bases[body.k]
         q9 = np.concatenate([base, arm.q()])
         pose = self.parts.pose(grasp.part)

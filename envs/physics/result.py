@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from trussim.envs.coverage_run import CoverageRun
+from trussim.envs.failures import failure_summary
 from trussim.envs.summary import BuildFacts, shared_summary
 from trussim.envs.trace import algorithm_row, trace_arrays
 from trussim.envs.world import GO_ON, Step
@@ -170,6 +171,9 @@ class BuildEnd:
             "stand_changes": tally.stand_changes,
             "simulated_time": round(now, 6),
             "physics_steps": tick * w.params.control.substeps,
+            **failure_summary(w.failures, self.rows, {i: at for i, at in w.failing.items()
+                                                      if i < cfg.assemblers},
+                              cfg.assemblers, w.ledger.spares),
         }
 
 

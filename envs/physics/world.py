@@ -31,6 +31,7 @@ from trussim.controllers.messages import (
 from trussim.controllers.navigation import Box
 from trussim.envs import runner
 from trussim.envs.coverage_run import CoverageRun, FirstCoverage, unsettled_reason
+from trussim.envs.failures import random_failures
 from trussim.envs.ledger import PartLedger
 from trussim.envs.physics.arm import Arm
 from trussim.envs.physics.bodies import AssemblerBody, DelivererBody, Goal, Stuck
@@ -105,6 +106,12 @@ class PhysicsWorld:
         self.tick = 0
         self.silent: dict[int, float] = {}  # assembler: from when no one hears it
         self.quiet: frozenset[int] = frozenset()
+        self.failing: dict[int, float] = {}  # robot (index among all): when it fails
+        self.failed: set[int] = set()  # robots that have failed (their actuators are off)
+        self.failures: list[dict] = []  # what each failure did
+        self.short: str | None = None  # why the structure can no longer be finished
+        for f in config.failures:
+            self.fail_robot(f.robot, f.at)
 
     # -- the build -------------------------------------------------------------------------
     def run(self, *, interrupt: Interrupt | None = None,
@@ -194,11 +201,23 @@ class PhysicsWorld:
         if all(a.state is not AssemblerState.IDLE for a in agents):
             first.end = self.senses.t
             first.wall = time.perf_counter() - self.wall0
+            self._draw_failures()
             self.initial_deviation = demand_deviation(agents)
             reason = self._partition_reason()
             if reason is not None:
                 return Step(True, reason)
         return GO_ON
+
+    def _draw_failures(self) -> None:
+        """`fail_random` assemblers not already set to fail, at random times into the
+        construction that starts now (from the failure stream of the run's own seed)."""
+        if not self.config.fail_random:
+            return
+        spared = [i for i in range(self.config.assemblers) if i not in self.failing]
+        seed = self.rng.bit_generator.seed_seq.entropy
+        for f in random_failures(self.config.fail_random, len(spared), seed,
+                                 start=self.senses.t):
+            self.fail_robot(f"assembler{spared[f.index]}", f.at)
 
     def _base(self, robot) -> np.ndarray:
         a = robot.base_qpos_adr
@@ -280,8 +299,12 @@ class PhysicsWorld:
             cmds = [Command(broadcast=self.broadcasts[i]) if c is None else c
                     for i, c in enumerate(cmds)]
         self.a_cmds = self.a_cmds_last if not self.decide else list(cmds)
+        t = self.senses.t
         for i, c in enumerate(self.a_cmds):
-            self.broadcasts[i] = c.broadcast
+            b = c.broadcast
+            # (a robot broadcasts all the time: one standing still says again where it is)
+            self.broadcasts[i] = b if not self.decide or i in self.quiet or b.said_at >= t \
+                else b.moved_to(b.position, t)
         if self.decide:
             self.partition_end = self._watch_first_coverage()
 
@@ -290,7 +313,11 @@ class PhysicsWorld:
             return [None] * self.config.deliverers
         out: list[DelivererObservation | None] = []
         t = self.senses.t
+        na = self.config.assemblers
         for j, body in enumerate(self.d_bodies):
+            if na + j in self.failed:
+                out.append(None)
+                continue
             near = [self.broadcasts[i] for i in np.flatnonzero(self.hears_d[j])]
             at_depot = self.depot.near(self.d_xy[j])
             nav = body.nav
@@ -303,7 +330,8 @@ class PhysicsWorld:
         return out
 
     def _command_deliverers(self, cmds: list[Command | None]) -> None:
-        self.d_cmds = self.d_cmds_last if not self.decide else list(cmds)
+        self.d_cmds = self.d_cmds_last if not self.decide else [
+            Command() if c is None else c for c in cmds]
         if self.decide:
             for c in self.d_cmds:
                 for to, msg in c.messages:
@@ -314,6 +342,10 @@ class PhysicsWorld:
         """Commands to skills, the skills' procedures, actuation, the physics steps, then
         the faults and the end that the world itself sees."""
         self.crew.journal.tick = self.tick
+        if self.failing:
+            self._fail_due()
+            if self.failures and self.decide:
+                self._watch_detection()
         self.crew.act(self.a_cmds, self.d_cmds)
         self.crew.actuate()
         self.end.record(self.tick)
@@ -322,6 +354,11 @@ class PhysicsWorld:
         self.tick += 1
         if self.partition_end.over:
             return self.partition_end
+        if self.short is not None:
+            return Step(True, self.short)
+        if self.failed and all(i in self.failed for i in range(self.config.assemblers)):
+            return Step(True, f"every assembler failed (the last at t = {self.senses.t:.1f} "
+                              "s): no robot is left to build")
         return self.end.check(self.tick)
 
     def restanding(self, body) -> bool:
@@ -355,8 +392,51 @@ class PhysicsWorld:
                               f"{self.config.assemblers} (0-{self.config.assemblers - 1})")
         self.silent[assembler] = float(at)
 
-    def fail_robot(self, robot: str) -> None:
-        raise ConfigError(f"cannot fail {robot}: robot failures are not simulated yet")
+    def fail_robot(self, robot: str, at: float) -> None:
+        """Robot `robot` ("assembler1", "deliverer0") fails at time `at` (s): its radio and
+        actuators stop where it is, it stays a body the others drive round, and a part in
+        its hand or cradle is let go and lies where it falls (lost). No agent is told."""
+        na, nd = self.config.assemblers, self.config.deliverers
+        teams = {"assembler": (0, na), "deliverer": (na, nd)}
+        kind = next((k for k in teams if robot.startswith(k)), "")
+        index = robot[len(kind):]
+        if not kind or not index.isdigit() or not 0 <= int(index) < teams[kind][1]:
+            raise ConfigError(f"no robot {robot!r}: the team is assembler0-assembler{na - 1} "
+                              f"and deliverer0-deliverer{nd - 1}")
+        self.failing[teams[kind][0] + int(index)] = float(at)
+        if kind == "assembler":
+            self.silent[int(index)] = float(at)
+
+    def _fail_due(self) -> None:
+        """Robots whose failure is due stop now (see `fail_robot`)."""
+        t = float(self.data.time)
+        for k, at in self.failing.items():
+            if k in self.failed or at > t + 1e-9:
+                continue
+            self.failed.add(k)
+            body = self.bodies[k]
+            assembler = k < self.config.assemblers
+            state = (self.assembler_agents[k] if assembler
+                     else self.deliverer_agents[k - self.config.assemblers]).state
+            body.procedure = None
+            body.goal = None
+            body.nav = type(body.nav)()
+            lost = self.crew.let_go(body, assembler)
+            if lost is not None:
+                self.short = self.ledger.shortfall()
+            self.failures.append({"robot": body.name, "at": round(t, 6), "state": state.value,
+                                  "lost_part": lost, "detected_at": None})
+            self.crew.journal.event("failed", robot=body.name, state=state.value,
+                                    lost_part=lost)
+
+    def _watch_detection(self) -> None:
+        """For the record: when a surviving assembler first counted a failed one gone."""
+        for f in self.failures:
+            if f["detected_at"] is None and f["robot"].startswith("assembler"):
+                i = int(f["robot"][len("assembler"):])
+                if any(i in a.roster.gone for k, a in enumerate(self.assembler_agents)
+                       if k not in self.failed):
+                    f["detected_at"] = round(self.senses.t, 6)
 
     def finish(self, reason: str | None) -> PhysicsResult:
         return self.end.result(reason, self.tick)
