@@ -268,8 +268,18 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_]", "_", name)
 
 
-def part_specs(truss: Truss) -> tuple[PartSpec, ...]:
-    """One part per slot, in slot order; parts are numbered per type."""
+#: The slot key of spare `n` of a type: a part made for no slot (it stands in for a lost one).
+SPARE_KEY = "spare:{type}:{n}"
+
+
+def spare_keys(truss: Truss, spares: int) -> list[str]:
+    """The spares' keys, in the order the ledger numbers them (by type, then n)."""
+    return [SPARE_KEY.format(type=t, n=n) for t in truss.part_types for n in range(spares)]
+
+
+def part_specs(truss: Truss, spares: int = 0) -> tuple[PartSpec, ...]:
+    """One part per slot, in slot order, then `spares` of each type (the ledger's order);
+    parts are numbered per type (spares apart: ``spare_<type>_<n>``)."""
     safe = {t: _safe(t) for t in truss.link_types}
     if len(set(safe.values())) != len(safe):
         raise SceneError(f"link type names {sorted(safe)} collide once made MJCF-safe")
@@ -296,6 +306,14 @@ def part_specs(truss: Truss) -> tuple[PartSpec, ...]:
                     LINK_MASS_PER_M * length,
                 )
             )
+    like = {}
+    for spec in specs:
+        like.setdefault(spec.part_type, spec)
+    for key in spare_keys(truss, spares):
+        _, part_type, n = key.split(":")
+        model = like[part_type]
+        name = f"spare_{_safe(part_type)}_{int(n):03d}"
+        specs.append(PartSpec(name, key, part_type, model.length, model.radius, model.mass))
     return tuple(specs)
 
 
@@ -471,13 +489,14 @@ def _faces(items: Sequence[bool], n_faces: int) -> list[list[tuple[int, float]]]
     return faces
 
 
-def depot_layout(truss: Truss, *, max_face_length: float = MAX_FACE_LENGTH) -> DepotLayout:
+def depot_layout(truss: Truss, *, max_face_length: float = MAX_FACE_LENGTH,
+                 spares: int = 0) -> DepotLayout:
     """The deterministic depot of ``truss``: hubs first, then links, face after face.
 
     Faces fill in the order spine 0 north (facing the structure), spine 0 south, spine 1
     north, ...; all faces are centred on the structure's x and balanced in length.
     """
-    specs = part_specs(truss)
+    specs = part_specs(truss, spares)
     items = [p.is_link for p in specs]
     order = sorted(range(len(specs)), key=lambda i: (items[i], i))
     flags = [items[i] for i in order]

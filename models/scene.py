@@ -192,7 +192,7 @@ class Scene:
     truss: Truss
     robots: RobotsNames
     parts: Mapping[str, PartIndex]
-    """Slot key -> the part made for that slot."""
+    """Slot key -> the part made for that slot (then the spares, by their SPARE_KEY)."""
     assemblers: tuple[RobotIndex, ...]
     deliverers: tuple[RobotIndex, ...]
     welds: WeldIndex
@@ -370,14 +370,16 @@ def build_scene(
     spawn: SpawnPoses | None = None,
     *,
     n_spare_welds: int | None = None,
+    spares: int = 0,
 ) -> Scene:
     """Compose and compile the site of ``truss`` with the given robot teams.
 
-    ``n_spare_welds`` defaults to the number of edges (one more weld per link).
+    ``n_spare_welds`` defaults to the number of edges (one more weld per link); ``spares``
+    extra parts of each type rest in the depot after the slots' own.
     """
-    if n_assemblers < 0 or n_deliverers < 0:
-        raise SceneError("robot counts must be >= 0")
-    depot = depot_layout(truss)
+    if n_assemblers < 0 or n_deliverers < 0 or spares < 0:
+        raise SceneError("robot and spare counts must be >= 0")
+    depot = depot_layout(truss, spares=spares)
     if spawn is None:
         spawn = SpawnPoses.default(truss, n_assemblers, n_deliverers)
     if len(spawn.assemblers) != n_assemblers or len(spawn.deliverers) != n_deliverers:
@@ -390,7 +392,7 @@ def build_scene(
     _add_world(spec, truss, depot)
     add_depot(spec, depot)
     hub_mesh = add_hub_mesh(spec)
-    specs = part_specs(truss)
+    specs = part_specs(truss, spares)
     for part, dispenser in zip(specs, depot.dispensers, strict=True):
         add_part(spec.worldbody, part, dispenser.rest, part_rgba(truss, part.part_type), hub_mesh)
 
@@ -412,7 +414,7 @@ def build_scene(
 
     model = add_home_key(spec, robots)
     stiffen_part_welds(model, [model.body(part.name).id for part in specs])
-    return _index(model, spec, truss, robots, depot, spawn, n_spare)
+    return _index(model, spec, truss, robots, depot, spawn, n_spare, specs)
 
 
 def stiffen_part_welds(model: mujoco.MjModel, part_bodies: Sequence[int]) -> None:
@@ -462,9 +464,10 @@ def _index(
     depot: DepotLayout,
     spawn: SpawnPoses,
     n_spare: int,
+    specs: tuple,
 ) -> Scene:
     parts: dict[str, PartIndex] = {}
-    for part, dispenser in zip(part_specs(truss), depot.dispensers, strict=True):
+    for part, dispenser in zip(specs, depot.dispensers, strict=True):
         joint = model.joint(f"{part.name}_free").id
         geom = f"{part.name}_tube" if part.is_link else f"{part.name}_ball"
         parts[part.slot_key] = PartIndex(

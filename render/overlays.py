@@ -162,15 +162,27 @@ class PartLayout:
     is_link: np.ndarray
     type_id: np.ndarray
     half: np.ndarray
-    """Half length of a link's cylinder (m), 0 for hubs."""
+    """Half length of slot k's link cylinder (m), 0 for hubs."""
     slot_pos: np.ndarray
     slot_axis: np.ndarray
     """Designed centre and axis (unit x of the designed frame) of slot k."""
+    slot_type: np.ndarray
+    """Slot k's part type, as `type_id` numbers them (part k for k < slots is slot k's)."""
+
+
+def spares_in(model: mujoco.MjModel, truss: Truss) -> int:
+    """How many spares of each type the scene's depot holds (bodies ``spare_<type>_<n>``)."""
+    first = part_specs(truss, 1)[-len(truss.part_types)].name  # spare 0 of the first type
+    n = 0
+    while mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, first[:-3] + f"{n:03d}") >= 0:
+        n += 1
+    return n
 
 
 def part_layout(model: mujoco.MjModel, truss: Truss) -> PartLayout | None:
-    """Parts found by name (``connector_000``, ``link_<type>_000``...); None if any is missing."""
-    specs = part_specs(truss)
+    """Parts found by name (``connector_000``, ``link_<type>_000``..., then the spares);
+    None if any is missing."""
+    specs = part_specs(truss, spares_in(model, truss))
     types = sorted({s.part_type for s in specs})
     body, geom = [], []
     for s in specs:
@@ -182,27 +194,30 @@ def part_layout(model: mujoco.MjModel, truss: Truss) -> PartLayout | None:
         body.append(b)
         geom.append(g)
     poses = [designed_pose(truss, slot) for slot in truss.slots]
+    slots = specs[: len(truss.slots)]
     return PartLayout(
         body=np.array(body), geom=np.array(geom),
         is_link=np.array([s.is_link for s in specs]),
         type_id=np.array([types.index(s.part_type) for s in specs]),
-        half=np.array([s.length / 2 - s.radius if s.is_link else 0.0 for s in specs]),
+        half=np.array([s.length / 2 - s.radius if s.is_link else 0.0 for s in slots]),
         slot_pos=np.array([p.pos for p in poses]),
-        slot_axis=np.array([p.axis(0) for p in poses]))
+        slot_axis=np.array([p.axis(0) for p in poses]),
+        slot_type=np.array([types.index(s.part_type) for s in slots]))
 
 
 def built_slots(layout: PartLayout, data: mujoco.MjData) -> np.ndarray:
     """Which slots hold a part of their type at their designed pose now."""
     pos = data.xpos[layout.body]
     axis = data.xmat[layout.body].reshape(-1, 3, 3)[:, :, 0]
-    built = np.zeros(len(layout.body), dtype=bool)
-    for t in np.unique(layout.type_id):
-        idx = np.flatnonzero(layout.type_id == t)
-        d = np.linalg.norm(pos[idx][:, None, :] - layout.slot_pos[idx][None, :, :], axis=2)
+    built = np.zeros(len(layout.slot_pos), dtype=bool)
+    for t in np.unique(layout.slot_type):
+        idx = np.flatnonzero(layout.type_id == t)  # parts of that type ...
+        at = np.flatnonzero(layout.slot_type == t)  # ... and its slots
+        d = np.linalg.norm(pos[idx][:, None, :] - layout.slot_pos[at][None, :, :], axis=2)
         ok = d < BUILT_DISTANCE
         if layout.is_link[idx[0]]:
-            ok &= np.abs(axis[idx] @ layout.slot_axis[idx].T) > BUILT_COS
-        built[idx] = ok.any(axis=0)
+            ok &= np.abs(axis[idx] @ layout.slot_axis[at].T) > BUILT_COS
+        built[at] = ok.any(axis=0)
     return built
 
 
@@ -212,7 +227,7 @@ def draw_ghosts(sink: GeomSink, layout: PartLayout, built: np.ndarray,
     the same but cost about 40 ms per 640x480 frame on llvmpipe for 200 links."""
     for k in np.flatnonzero(~built):
         p = layout.slot_pos[k]
-        if layout.is_link[k]:
+        if layout.is_link[k]:  # (part k is slot k's own, of the slot's type)
             h = layout.half[k] * layout.slot_axis[k]
             sink.connector(G.mjGEOM_LINE, line_width, p - h, p + h, GHOST_LINE_RGBA)
         else:

@@ -137,3 +137,27 @@ def test_a_deliverer_failing_in_a_dock_blocks_that_dispenser():
     assert world.depot.docking.get(body.index) == dock
     assert not world.depot.dock_clear(dock)
     assert body.k in world.failed
+
+
+def test_a_spare_replaces_a_part_lost_with_a_failed_deliverer():
+    from trussim.envs.physics import PhysicsConfig, PhysicsWorld
+
+    config = PhysicsConfig(assemblers=3, deliverers=2, max_time=1500.0, spares=1,
+                           failures=(parse_failure("deliverer:0@120"),
+                                     parse_failure("assembler:1@160")))
+    world = PhysicsWorld(load_structure(PORTAL), config, np.random.default_rng(0))
+    s = world.run().summary
+    assert s["completed"], s.get("reason")
+    assert s["parts_lost"] == 1 and s["spares"] == 1
+    by_robot = {f["robot"]: f for f in s["failures"]}
+    assert by_robot["deliverer0"]["lost_part"] is not None
+    assert by_robot["assembler1"]["detected_at"] == pytest.approx(160.0 + FAILURE_TIMEOUT,
+                                                                  abs=0.11)
+    assert s["max_position_error_mm"] < 0.1
+    world.ledger.check()
+    # every slot holds a part of its type: a spare made up for the lost one
+    placed = world.ledger.status == 3
+    assert placed.sum() == world.ledger.total and world.ledger.all_placed()
+    lost_type = world.ledger.part_type[by_robot["deliverer0"]["lost_part"]]
+    of_type = world.ledger.part_type == lost_type
+    assert placed[of_type].sum() == (world.ledger.slot_type == lost_type).sum()

@@ -370,3 +370,34 @@ def test_speed_at_rest_is_reported(scene, settled, capsys):
             f"steps/s; robots alone: {robots_rate:,.0f} steps/s"
         )
     assert data.ntree_awake == len(scene.robot_indices)
+
+
+def test_spares_rest_in_the_depot_after_the_slots_parts(truss):
+    from trussim.envs.ledger import PartLedger
+    from trussim.envs.physics.parts import PartBodies
+    from trussim.models.parts import spare_keys
+    from trussim.render.overlays import part_layout, spares_in
+
+    spared = build_scene(truss, 1, 1, spares=2)
+    keys = list(spared.parts)
+    n, types = len(truss.slots), truss.part_types
+    assert keys[:n] == [s.key for s in truss.slots]
+    assert keys[n:] == spare_keys(truss, 2) and len(keys) == n + 2 * len(types)
+    data = spared.make_data()
+    bodies = PartBodies(spared, data)
+    ledger = PartLedger(truss, types, 2)
+    # ledger part k is the body PartBodies gives for k: the same type, its own dispenser
+    assert [spared.parts[k].part_type for k in bodies.slot_keys] == [
+        types[t] for t in ledger.part_type]
+    assert len({spared.parts[k].dispenser for k in keys}) == len(keys)
+    assert len({spared.parts[k].weld_id for k in keys}) == len(keys)
+    # the spares rest at their dispensers, clear of one another, and settle there
+    mujoco.mj_step(spared.model, data, nstep=round(1.0 / spared.model.opt.timestep))
+    rest = np.array([spared.depot.dispensers[spared.parts[k].dispenser].rest.pos for k in keys])
+    assert np.linalg.norm(data.xpos[bodies.bodies] - rest, axis=1).max() < 0.02
+    assert spares_in(spared.model, truss) == 2 and spares_in(build_scene(truss, 1, 1).model,
+                                                             truss) == 0
+    layout = part_layout(spared.model, truss)
+    assert len(layout.body) == len(keys) and len(layout.slot_pos) == n
+    with pytest.raises(SceneError, match="spare"):
+        build_scene(truss, 1, 1, spares=-1)

@@ -189,11 +189,6 @@ def _failures(world: str, failures: Sequence[str | Failure], fail_random: object
     schedule = tuple(f if isinstance(f, Failure) else parse_failure(f) for f in failures)
     fail_random = checks.integer("--fail-random", fail_random, 0, checks.BOUNDS["--robots"])
     spares = checks.integer("--spares", spares, 0, checks.BOUNDS["--spares"])
-    if world == "physics":
-        if spares:
-            raise ConfigError("--spares: the physics world's depot holds one part per slot so "
-                              "far; leave --spares out or use --world kinematic")
-        return {"failures": schedule, "fail_random": fail_random}
     return {"failures": schedule, "fail_random": fail_random, "spares": spares}
 
 
@@ -211,8 +206,8 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
     """Build a structure and return its summary; with `out`, also write the run folder.
 
     `failures` ("assembler:1@300", ...), `fail_random` (that many assemblers fail at random
-    times, :mod:`trussim.envs.failures`) work in both worlds; `spares` (extra parts of each
-    type) in the kinematic world only for now.
+    times, :mod:`trussim.envs.failures`) and `spares` (extra parts of each type in the
+    depot) work in both worlds.
 
     `max_time` defaults to 100000 s in the kinematic world and 3600 s in the physics world;
     `assembly_time` (5 s), `speed` (1 m/s) and `dim` (2) are the kinematic world's and are

@@ -31,6 +31,7 @@ class PhysicsConfig:
     #: robots that fail, and when (s of simulated time: see envs.failures)
     failures: tuple[Failure, ...] = ()
     fail_random: int = 0  # this many assemblers more fail at random times (envs.failures)
+    spares: int = 0  # extra parts of each type in the depot
 
     def __post_init__(self) -> None:
         if self.assemblers < 1 or self.deliverers < 1:
@@ -39,6 +40,8 @@ class PhysicsConfig:
         if self.policy not in POLICIES:
             raise ConfigError(f"unknown policy {self.policy!r}; choose one of "
                               f"{', '.join(POLICIES)}")
+        if self.spares < 0:
+            raise ConfigError(f"spares must be >= 0, got {self.spares}")
         for name in ("max_time", "stall_time", "record_rate", "comm_range"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name} must be positive, got {getattr(self, name)}")

@@ -14,7 +14,8 @@ class PartBodies:
 
     def __init__(self, scene: Scene, data: mujoco.MjData):
         self.data = data
-        self.slot_keys = [s.key for s in scene.truss.slots]
+        #: part k's key: its slot's for k < slots, then the spares' (models.parts.SPARE_KEY)
+        self.slot_keys = list(scene.parts)
         made = [scene.parts[key] for key in self.slot_keys]
         self.bodies = np.array([p.body_id for p in made])
         self.geoms = [p.geom_id for p in made]

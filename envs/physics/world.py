@@ -79,12 +79,13 @@ class PhysicsWorld:
             dt=self.params.control.decide_period))
         self.rules = BuildRules(truss, "connected")
         self.types = truss.part_types
-        self.scene = build_scene(truss, config.assemblers, config.deliverers)
+        self.scene = build_scene(truss, config.assemblers, config.deliverers,
+                                 spares=config.spares)
         self.model = self.scene.model
         filter_contacts(self.model, self.scene)
         self.data = self.scene.make_data()
         self.welds = WeldPool(self.model, self.scene.welds.all)
-        self.ledger = PartLedger(truss, self.types)
+        self.ledger = PartLedger(truss, self.types, config.spares)
         self.parts = PartBodies(self.scene, self.data)
         self.depot = Depot(self.scene.depot, self.ledger, self.parts.slot_keys,
                            self.params.docking)
@@ -299,13 +300,13 @@ class PhysicsWorld:
             cmds = [Command(broadcast=self.broadcasts[i]) if c is None else c
                     for i, c in enumerate(cmds)]
         self.a_cmds = self.a_cmds_last if not self.decide else list(cmds)
-        t = self.senses.t
-        for i, c in enumerate(self.a_cmds):
-            b = c.broadcast
-            # (a robot broadcasts all the time: one standing still says again where it is)
-            self.broadcasts[i] = b if not self.decide or i in self.quiet or b.said_at >= t \
-                else b.moved_to(b.position, t)
         if self.decide:
+            t = self.senses.t
+            for i, c in enumerate(self.a_cmds):
+                b = c.broadcast
+                # (a robot broadcasts all the time: one standing still says again where it is)
+                self.broadcasts[i] = b if i in self.quiet or b.said_at >= t \
+                    else b.moved_to(b.position, t)
             self.partition_end = self._watch_first_coverage()
 
     def _observe_deliverers(self) -> list[DelivererObservation | None]:
