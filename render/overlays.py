@@ -26,6 +26,7 @@ from trussim.models.parts import HUB_RADIUS, LINK_RADIUS, designed_pose, part_sp
 from trussim.models.truss import Truss
 from trussim.render.style import (
     CARRIED_RGBA,
+    FAILED_CODE,
     GHOST_LINE_RGBA,
     GHOST_RGBA,
     HELD_RGBA,
@@ -140,7 +141,8 @@ def draw_robots(sink: GeomSink, data: mujoco.MjData, marks: list[RobotMark],
     for mk in marks:
         x, y = data.xpos[mk.body_id][:2]
         code = -1 if codes is None else int(codes[mk.column])
-        colour = rgba(state_colour(mk.kind, code)) if code >= 0 else (0.6, 0.6, 0.6, 1.0)
+        colour = rgba(state_colour(mk.kind, code)) if code >= 0 or code == FAILED_CODE \
+            else (0.6, 0.6, 0.6, 1.0)
         top = [x, y, mk.height]
         z = RING_Z + RING_STEP * mk.column  # robots' rings overlap without z-fighting
         if mk.kind == "assembler":
@@ -162,7 +164,7 @@ class PartLayout:
     is_link: np.ndarray
     type_id: np.ndarray
     half: np.ndarray
-    """Half length of slot k's link cylinder (m), 0 for hubs."""
+    """Half length of part k's link cylinder (m), 0 for hubs (part k < slots: slot k's)."""
     slot_pos: np.ndarray
     slot_axis: np.ndarray
     """Designed centre and axis (unit x of the designed frame) of slot k."""
@@ -194,12 +196,12 @@ def part_layout(model: mujoco.MjModel, truss: Truss) -> PartLayout | None:
         body.append(b)
         geom.append(g)
     poses = [designed_pose(truss, slot) for slot in truss.slots]
-    slots = specs[: len(truss.slots)]
+    slots = specs[: len(truss.slots)]  # (slot k's own part: its type, its length)
     return PartLayout(
         body=np.array(body), geom=np.array(geom),
         is_link=np.array([s.is_link for s in specs]),
         type_id=np.array([types.index(s.part_type) for s in specs]),
-        half=np.array([s.length / 2 - s.radius if s.is_link else 0.0 for s in slots]),
+        half=np.array([s.length / 2 - s.radius if s.is_link else 0.0 for s in specs]),
         slot_pos=np.array([p.pos for p in poses]),
         slot_axis=np.array([p.axis(0) for p in poses]),
         slot_type=np.array([types.index(s.part_type) for s in slots]))

@@ -6,6 +6,7 @@
 * ``demand.png``: each assembler's demanding mass D_i (Sec. II-B, mass units) over the build,
   like the paper's Fig. 2;
 * ``cost.png``: the coverage cost H of the team over the build (the paper's Fig. 6);
+  robot failures are marked on it and on ``masses.png`` (where a failed robot's line ends);
 * ``centres.png``: the virtual centres' x and y over the build;
 * ``parts_placed.png``: parts placed over time.
 
@@ -60,15 +61,28 @@ def _first_coverage_end(run: Run, ax) -> None:
         ax.axvline(float(end), color="#888888", ls=":", lw=1.0, label="first coverage ends")
 
 
+def _failures(run: Run, ax) -> None:
+    """A line at each robot failure (Sec. IV-A), named."""
+    for n, f in enumerate(run.summary.get("failures") or ()):
+        ax.axvline(float(f["at"]), color="#b22222", ls="--", lw=0.9,
+                   label="failure" if n == 0 else None)
+        ax.annotate(f["robot"], (float(f["at"]), 1.0), xycoords=("data", "axes fraction"),
+                    xytext=(2, -10), textcoords="offset points", fontsize=6, color="#b22222")
+
+
 def _masses(run: Run, trace: dict, path: Path) -> Path:
-    m = np.asarray(trace["masses"], dtype=float)
+    m = np.array(trace["masses"], dtype=float)
     t = np.asarray(trace["t"], dtype=float)
+    for f in run.summary.get("failures") or ():  # (a failed robot's region is no one's)
+        if f["robot"].startswith("assembler"):
+            m[t > float(f["at"]), int(f["robot"][len("assembler"):])] = np.nan
     fig, ax = _figure(f"{run.name}: region masses", "normalised mass M_i")
     for i in range(m.shape[1]):
         ax.step(t, m[:, i], where="post", color=robot_colour(i), lw=1.2,
                 label=f"assembler {i}")
     ax.axhline(1.0, color="#444444", ls="--", lw=1.0, label="equal share (1)")
     _first_coverage_end(run, ax)
+    _failures(run, ax)
     return _finish(fig, ax, path)
 
 
@@ -87,6 +101,7 @@ def _cost(run: Run, trace: dict, path: Path) -> Path:
     fig, ax = _figure(f"{run.name}: coverage cost H of the team", "H")
     ax.step(t, h, where="post", color="#1f3b73", lw=1.5, label="H")
     _first_coverage_end(run, ax)
+    _failures(run, ax)
     return _finish(fig, ax, path)
 
 

@@ -38,7 +38,7 @@ from trussim.render.overlays import (
     robot_marks,
 )
 from trussim.render.runs import Run
-from trussim.render.style import legend_entries
+from trussim.render.style import FAILED_CODE, legend_entries
 
 QUALITIES = ("fast", "high")
 LAYERS = frozenset({"regions", "robots", "ghosts", "carried"})
@@ -138,13 +138,18 @@ class PhysicsReplay:
         if truss is not None:
             self.layout = part_layout(model, truss)
             ps = states.part_status
-            if self.layout is not None and ps is not None and ps.shape[1] != len(truss.slots):
+            if self.layout is not None and ps is not None and \
+                    ps.shape[1] != len(self.layout.body):
                 raise ConfigError(f"{where}: part_status has {ps.shape[1]} columns, the "
-                                  f"structure has {len(truss.slots)} parts")
+                                  f"scene has {len(self.layout.body)} parts")
         self.total = int(run.summary.get("parts_required")
                          or (len(truss.slots) if truss is not None else 0)
                          or (0 if states.part_status is None else states.part_status.shape[1]))
         self.bounds = self._region_bounds(truss)
+        #: robot state column -> when it failed (the run's summary)
+        columns = {f"{mk.kind}{mk.index}": mk.column for mk in self.marks}
+        self.failed_at = {columns[f["robot"]]: float(f["at"])
+                          for f in run.summary.get("failures") or () if f["robot"] in columns}
         self._check_camera()
         self.captioner = Captioner(*size, self._legend()) if caption else None
         self._renderer: mujoco.Renderer | None = None
@@ -191,8 +196,20 @@ class PhysicsReplay:
         if rs is None:
             return []
         na = self.n_assemblers
-        return [("assemblers", legend_entries("assembler", rs[:, :na].ravel()), "o"),
+        failed = [FAILED_CODE] if self.failed_at else []
+        return [("assemblers", legend_entries("assembler", [*rs[:, :na].ravel(), *failed]),
+                 "o"),
                 ("deliverers", legend_entries("deliverer", rs[:, na:].ravel()), "s")]
+
+    def _codes(self, codes: np.ndarray, t: float) -> np.ndarray:
+        """The recorded state codes, a failed robot's shown as failed from its failure on."""
+        if not self.failed_at:
+            return codes
+        codes = codes.copy()
+        for column, at in self.failed_at.items():
+            if t >= at:
+                codes[column] = FAILED_CODE
+        return codes
 
     # -- state ---------------------------------------------------------------------------
 
@@ -221,7 +238,8 @@ class PhysicsReplay:
                 self._cells_key = key
             draw_regions(sink, self._cells, centres)
         if "robots" in on:
-            codes = None if st.robot_states is None else st.robot_states[i]
+            codes = None if st.robot_states is None else self._codes(st.robot_states[i],
+                                                                      float(st.t[i]))
             draw_robots(sink, self.data, self.marks, codes)
         if self.layout is not None and "ghosts" in on:
             draw_ghosts(sink, self.layout, built_slots(self.layout, self.data),

@@ -53,8 +53,15 @@ _ASSEMBLER_BY_CODE = {code: state for state, code in ASSEMBLER_CODES.items()}
 _DELIVERER_BY_CODE = {code: state for state, code in DELIVERER_CODES.items()}
 
 
+#: The state code a renderer gives a robot once it has failed (Sec. IV-A), and its colour.
+FAILED_CODE = -2
+FAILED_COLOUR = "#5a0f0f"
+
+
 def state_colour(kind: str, code: int) -> str:
     """Hex colour of state ``code`` of an ``"assembler"`` or ``"deliverer"``."""
+    if int(code) == FAILED_CODE:
+        return FAILED_COLOUR
     if kind == "assembler":
         state = _ASSEMBLER_BY_CODE.get(int(code))
         return ASSEMBLER_STATE_COLOURS.get(state, UNKNOWN_STATE)  # type: ignore[arg-type]
@@ -63,6 +70,8 @@ def state_colour(kind: str, code: int) -> str:
 
 
 def state_label(kind: str, code: int) -> str:
+    if int(code) == FAILED_CODE:
+        return "failed"
     table = _ASSEMBLER_BY_CODE if kind == "assembler" else _DELIVERER_BY_CODE
     state = table.get(int(code))
     return "?" if state is None else _LABELS.get(state.value, state.value.lower())

@@ -123,7 +123,7 @@ def test_cli_refuses_bad_failure_schedules_and_writes_nothing(tmp_path):
     out = tmp_path / "run"
     for flags in (["--fail", "assembler:9@100"], ["--fail", "robot:1@5"],
                   ["--fail", "assembler:1@200000"], ["--fail-random", "9"],
-                  ["--spares", "-1"], ["--world", "physics", "--fail", "assembler:0@5"]):
+                  ["--spares", "-1"], ["--world", "physics", "--fail", "deliverer:7@5"]):
         err = io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
             code = main(["build", "a-bridge", *flags, "--out", str(out), "--quiet"])
