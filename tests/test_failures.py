@@ -130,3 +130,21 @@ def test_cli_refuses_bad_failure_schedules_and_writes_nothing(tmp_path):
         assert code == 2, flags
         assert "--fail" in err.getvalue() or "--spares" in err.getvalue()
         assert not out.exists()
+
+
+def test_decisions_around_a_failure_replay_without_the_world(truss):
+    """The failure is the world's alone: the agents' decisions before, at and after it come
+    from their observations only (replayed into deep copies with the world gone)."""
+    from test_live_agents import record_decisions, replays
+
+    world = KinematicWorld(truss, KinematicConfig(assemblers=4, deliverers=4, spares=1,
+                                                  failures=_failures("assembler:1@40")),
+                           np.random.default_rng(1))
+    world.prepare()
+    seen = record_decisions(world, rounds=160, every=2)
+    times = [obs.time for _, obs, _ in seen]
+    assert min(times) < 40.0 < 40.0 + FAILURE_TIMEOUT < max(times)
+    # someone's decision took the failure in: a survivor that has counted it gone
+    assert any(1 in c.broadcast.gone for _, _, c in seen if c.broadcast is not None)
+    del world
+    replays(seen)
