@@ -67,9 +67,9 @@ def parse_failure(text: str) -> Failure:
 
 
 def check_failures(failures: list[Failure], assemblers: int, deliverers: int,
-                   max_time: float) -> tuple[Failure, ...]:
+                   max_time: float, fail_random: int = 0) -> tuple[Failure, ...]:
     """The schedule, sorted by time, after checking every robot exists, every time lies
-    within the run, and no robot fails twice."""
+    within the run, no robot fails twice, and `fail_random` more assemblers are left."""
     teams = {RobotKind.ASSEMBLER: assemblers, RobotKind.DELIVERER: deliverers}
     seen: set[str] = set()
     for f in failures:
@@ -83,6 +83,10 @@ def check_failures(failures: list[Failure], assemblers: int, deliverers: int,
         if f.robot in seen:
             raise ConfigError(f"--fail {f.spec()}: {f.robot} is already set to fail")
         seen.add(f.robot)
+    spared = assemblers - sum(f.kind is RobotKind.ASSEMBLER for f in failures)
+    if not 0 <= fail_random <= spared:
+        raise ConfigError(f"--fail-random {fail_random}: choose 0 to {spared} (the assemblers "
+                          f"not already set to fail)")
     return tuple(sorted(failures))
 
 

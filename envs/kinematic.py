@@ -46,7 +46,6 @@ from trussim.envs.coverage_run import (
 )
 from trussim.envs.failures import (
     Failure,
-    RobotKind,
     check_failures,
     failure_summary,
     random_failures,
@@ -115,11 +114,8 @@ class KinematicConfig:
         if self.dim not in (2, 3):
             raise ConfigError(f"dim must be 2 or 3, got {self.dim}")
         object.__setattr__(self, "failures", check_failures(
-            list(self.failures), self.assemblers, self.deliverers, self.max_time))
-        if not 0 <= self.fail_random <= self.assemblers - sum(
-                f.kind is RobotKind.ASSEMBLER for f in self.failures):
-            raise ConfigError(f"--fail-random {self.fail_random}: choose 0 to the number of "
-                              f"assemblers not already set to fail")
+            list(self.failures), self.assemblers, self.deliverers, self.max_time,
+            self.fail_random))
 
 
 def depot_position(density: Density) -> np.ndarray:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from trussim.controllers.deliverer import POLICIES
-from trussim.envs.failures import Failure, RobotKind, check_failures
+from trussim.envs.failures import Failure, check_failures
 from trussim.envs.physics.params import PhysicsParams
 from trussim.errors import ConfigError
 
@@ -54,8 +54,5 @@ class PhysicsConfig:
         if not isinstance(self.params, PhysicsParams):
             raise ConfigError(f"params must be a PhysicsParams, got {type(self.params).__name__}")
         object.__setattr__(self, "failures", check_failures(
-            list(self.failures), self.assemblers, self.deliverers, self.max_time))
-        if not 0 <= self.fail_random <= self.assemblers - sum(
-                f.kind is RobotKind.ASSEMBLER for f in self.failures):
-            raise ConfigError(f"--fail-random {self.fail_random}: choose 0 to the number of "
-                              f"assemblers not already set to fail")
+            list(self.failures), self.assemblers, self.deliverers, self.max_time,
+            self.fail_random))
