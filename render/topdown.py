@@ -36,7 +36,7 @@ from trussim.models.density import target_density
 from trussim.render.figures import draw_density, robot_colour, save_figure, voronoi_cells
 from trussim.render.interp import earlier_index, lerp_rows
 from trussim.render.runs import PLACED, Run, open_run
-from trussim.render.style import legend_entries, state_colour
+from trussim.render.style import FAILED_CODE, legend_entries, state_colour
 
 BUILT, TODO = "#1b1b1b", "#8a8a8a"
 A_IDLE = ASSEMBLER_CODES[AssemblerState.IDLE]
@@ -71,6 +71,12 @@ class TopDown:
         self.density = target_density(truss, run.dim)
         self.total = len(truss.slots)
         self._cells_key: bytes | None = None
+        #: robot column -> when it failed (assemblers first, then deliverers)
+        self.failed_at = {}
+        for f in run.summary.get("failures") or ():
+            kind = "assembler" if f["robot"].startswith("assembler") else "deliverer"
+            k = int(f["robot"][len(kind):])
+            self.failed_at[k if kind == "assembler" else self.na + k] = float(f["at"])
         self._build_figure(dpi)
 
     # -- figure --------------------------------------------------------------------------
@@ -118,6 +124,8 @@ class TopDown:
             codes = states[:, cols].ravel()
             if self.cov_t is not None:  # every robot is idle while the assemblers cover
                 codes = np.append(codes, A_IDLE if kind == "assembler" else D_IDLE)
+            if any((c < self.na) == (kind == "assembler") for c in self.failed_at):
+                codes = np.append(codes, FAILED_CODE)
             for label, colour in legend_entries(kind, codes):
                 handles.append(Line2D([], [], marker=marker, ls="", mfc=colour, mec="#111111",
                                       label=f"{kind[0].upper()}: {label}"))
@@ -143,16 +151,23 @@ class TopDown:
         else:
             placed = np.zeros(self.total, dtype=bool)
         centres = tr["centres"][i][:, :2] if "centres" in tr else tr["positions"][i][:na, :2]
+        codes = tr["states"][i].copy()
+        for column, at in self.failed_at.items():  # (a failed robot is shown failed)
+            if tau >= at:
+                codes[column] = FAILED_CODE
         return {"positions": lerp_rows(tr["positions"], self.t, tau)[:, :2], "centres": centres,
-                "codes": tr["states"][i], "placed": placed}
+                "codes": codes, "placed": placed}
 
     def draw(self, tau: float) -> None:
         s = self.state_at(tau)
-        key = np.round(s["centres"], 6).tobytes()
-        if key != self._cells_key:
+        live = [i for i in range(self.na) if s["codes"][i] != FAILED_CODE]
+        key = np.round(s["centres"][live], 6).tobytes()
+        if key != self._cells_key:  # (the regions of the live assemblers: Fig. 5)
             site = self.density.site
-            for poly, cell in zip(self.regions, voronoi_cells(site.lower, site.upper,
-                                                              s["centres"]), strict=True):
+            cells = dict(zip(live, voronoi_cells(site.lower, site.upper, s["centres"][live]),
+                             strict=True))
+            for i, poly in enumerate(self.regions):
+                cell = cells.get(i, ())
                 poly.set_xy(cell if len(cell) >= 3 else np.zeros((3, 2)))
             self._cells_key = key
         placed = s["placed"]
