@@ -129,6 +129,8 @@ def draw_regions(sink: GeomSink, cells: list[np.ndarray], centres: np.ndarray,
             a[2] = b[2] = LINE_Z
             sink.connector(G.mjGEOM_LINE, 2.0, a, b, line)
     for i, p in enumerate(np.asarray(centres)[:, :2]):
+        if len(cells[i]) < 3:  # (no region: a failed robot's centre is no one's)
+            continue
         sink.add(G.mjGEOM_CYLINDER, [0.08, 0.004, 0.0], [p[0], p[1], 0.01], EYE,
                  region_rgba(i, 0.95))
 

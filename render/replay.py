@@ -232,9 +232,13 @@ class PhysicsReplay:
         sink = GeomSink(scene)
         if "regions" in on and st.centres is not None and self.bounds is not None:
             centres = lerp_rows(st.centres, st.t, tau)[:, :2]
-            key = np.round(centres, 4).tobytes()
+            # (the regions of the live assemblers: a failed one's is absorbed, Fig. 5)
+            live = [i for i in range(len(centres)) if self.failed_at.get(i, np.inf) > tau]
+            key = np.round(centres[live], 4).tobytes()
             if key != self._cells_key:
-                self._cells = voronoi_cells(*self.bounds, centres)
+                cells = dict(zip(live, voronoi_cells(*self.bounds, centres[live]),
+                                 strict=True))
+                self._cells = [cells.get(i, np.zeros((0, 2))) for i in range(len(centres))]
                 self._cells_key = key
             draw_regions(sink, self._cells, centres)
         if "robots" in on:
