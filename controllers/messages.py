@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import NamedTuple
 
 import numpy as np
 
@@ -95,8 +96,10 @@ class Promise:
     cancel: bool = False
 
 
-@dataclass(frozen=True)
-class AssemblerObservation:
+class AssemblerObservation(NamedTuple):
+    """What an assembling robot senses and hears this round (a named tuple: the worlds make
+    one per robot per round)."""
+
     id: int
     time: float
     position: np.ndarray
@@ -109,8 +112,9 @@ class AssemblerObservation:
     heard: tuple[AssemblerBroadcast, ...]  # other assemblers within range
 
 
-@dataclass(frozen=True)
-class DelivererObservation:
+class DelivererObservation(NamedTuple):
+    """What a delivering robot senses and hears this round."""
+
     id: int
     time: float
     position: np.ndarray
