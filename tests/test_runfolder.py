@@ -97,7 +97,8 @@ def test_run_json(run_a, truss):
     assert run["structure_name"] == STRUCTURE
     expected = dataclasses.asdict(KinematicConfig(assemblers=NA, deliverers=ND,
                                                   assembly_time=ASSEMBLY_TIME))
-    assert run["config"] == expected
+    assert run["config"] == json.loads(json.dumps(expected))  # (tuples are JSON lists)
+    assert run["config"]["failures"] == [] and run["config"]["spares"] == 0
     versions = run["versions"]
     assert versions["trussim"] == trussim.__version__
     assert versions["numpy"] == np.__version__
