@@ -330,8 +330,7 @@ class AssemblerAgent:
             self.roster.still_hears(obs.time, obs.position, raw)
             if self.roster.team is team:
                 return False
-            news = True  # (a missing neighbour judged failed)
-        news = news or self.roster.team is not team
+        news = news or self.roster.team is not team  # (or a missing neighbour judged failed)
         team = self.roster.team
         self._heard = tuple([b for b in raw if b.id in team])
         self._learn_placed(self._heard)

@@ -57,6 +57,27 @@ class Failure:
         return f"{self.kind}:{self.index}@{self.at:g}"
 
 
+def parse_robot(robot: str, assemblers: int, deliverers: int) -> tuple[RobotKind, int]:
+    """"assembler1" -> (ASSEMBLER, 1), checked against the team; a clear error otherwise."""
+    teams = {RobotKind.ASSEMBLER: assemblers, RobotKind.DELIVERER: deliverers}
+    kind = next((k for k in teams if robot.startswith(k.value)), None)
+    index = robot[len(kind.value):] if kind is not None else ""
+    if kind is None or not index.isdigit() or not 0 <= int(index) < teams[kind]:
+        raise ConfigError(f"no robot {robot!r}: the team is assembler0-assembler"
+                          f"{assemblers - 1} and deliverer0-deliverer{deliverers - 1}")
+    return kind, int(index)
+
+
+def note_detections(failures: list[dict], assemblers, alive, t: float) -> None:
+    """For the record (the world reads this; no agent is told anything): when a surviving
+    assembler first counted a failed one gone. `alive(k)`: assembler k has not failed."""
+    for f in failures:
+        if f["detected_at"] is None and f["robot"].startswith(RobotKind.ASSEMBLER.value):
+            i = int(f["robot"][len(RobotKind.ASSEMBLER.value):])
+            if any(i in a.roster.gone for k, a in enumerate(assemblers) if alive(k)):
+                f["detected_at"] = t
+
+
 def parse_failure(text: str) -> Failure:
     """``assembler:1@300`` -> Failure(300.0, ASSEMBLER, 1); a clear error otherwise."""
     m = _SPEC.match(str(text).strip())
@@ -158,8 +179,7 @@ def failure_summary(failures: list[dict], rows: list[dict], silent: dict[int, fl
     H = np.array([r["H"] for r in rows])
     dead_at = np.array([silent.get(i, np.inf) for i in range(assemblers)])
     live = t[:, None] < dead_at[None, :]
-    schedule = tuple(Failure(f["at"], RobotKind(f["robot"].rstrip("0123456789")),
-                             int(f["robot"].lstrip("abcdefghijklmnopqrstuvwxyz")))
+    schedule = tuple(Failure(f["at"], *parse_robot(f["robot"], assemblers, np.iinfo(int).max))
                      for f in failures)
     found = {r.robot: r for r in recoveries(t, masses, H, live, schedule)}
     out = []

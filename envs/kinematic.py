@@ -46,8 +46,11 @@ from trussim.envs.coverage_run import (
 )
 from trussim.envs.failures import (
     Failure,
+    RobotKind,
     check_failures,
     failure_summary,
+    note_detections,
+    parse_robot,
     random_failures,
 )
 from trussim.envs.ledger import CARRIED, HELD, PartLedger
@@ -369,17 +372,11 @@ class KinematicWorld:
     def fail_robot(self, robot: str, at: float) -> None:
         """Robot `robot` ("assembler1", "deliverer0") fails at time `at` (s): it stops where
         it is, says and does nothing more, and what it holds is lost. No agent is told."""
-        teams = {"assembler": self.config.assemblers, "deliverer": self.config.deliverers}
-        kind = next((k for k in teams if robot.startswith(k)), "")
-        index = robot[len(kind):]
-        if not kind or not index.isdigit() or not 0 <= int(index) < teams[kind]:
-            raise ConfigError(f"no robot {robot!r}: the team is assembler0-assembler"
-                              f"{self.config.assemblers - 1} and deliverer0-deliverer"
-                              f"{self.config.deliverers - 1}")
-        if kind == "assembler":
-            self.silence(int(index), at)
+        kind, index = parse_robot(robot, self.config.assemblers, self.config.deliverers)
+        if kind is RobotKind.ASSEMBLER:
+            self.silence(index, at)
         else:
-            self._stops[int(index)] = float(at)
+            self._stops[index] = float(at)
 
     def begin(self) -> Step:
         """The agents at the deployment row, the deliverers at the depot; the first coverage
@@ -703,7 +700,8 @@ class KinematicWorld:
         s, cfg, ledger = self.state, self.config, self.ledger
         self._watch_first_coverage()
         if s.failures:
-            self._watch_detection()
+            note_detections(s.failures, s.assemblers, lambda k: k not in s.quiet,
+                            round(s.t, 9))
         if s.short is not None:
             return Step(True, s.short)
         if s.failing:  # the round before the failure has been heard: it takes effect
@@ -786,17 +784,6 @@ class KinematicWorld:
         self._event(EventKind.FAILED, robot=robot, state=state.value, lost_part=lost)
         if lost is not None and (why := self.ledger.shortfall()) is not None:
             s.short = why
-
-    def _watch_detection(self) -> None:
-        """For the record: when a surviving assembler first counted a failed one gone (the
-        world reads this; no agent is told anything)."""
-        s = self.state
-        for f in s.failures:
-            if f["detected_at"] is None and f["robot"].startswith("assembler"):
-                i = int(f["robot"][len("assembler"):])
-                if any(i in a.roster.gone for k, a in enumerate(s.assemblers)
-                       if k not in s.quiet):
-                    f["detected_at"] = round(s.t, 9)
 
     def _watch_first_coverage(self) -> None:
         """At the end of an instant: a coverage tick's row of the first coverage, or its end

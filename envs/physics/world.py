@@ -31,7 +31,7 @@ from trussim.controllers.messages import (
 from trussim.controllers.navigation import Box
 from trussim.envs import runner
 from trussim.envs.coverage_run import CoverageRun, FirstCoverage, unsettled_reason
-from trussim.envs.failures import random_failures
+from trussim.envs.failures import RobotKind, note_detections, parse_robot, random_failures
 from trussim.envs.ledger import PartLedger
 from trussim.envs.physics.arm import Arm
 from trussim.envs.physics.bodies import AssemblerBody, DelivererBody, Goal, Stuck
@@ -346,7 +346,8 @@ class PhysicsWorld:
         if self.failing:
             self._fail_due()
             if self.failures and self.decide:
-                self._watch_detection()
+                note_detections(self.failures, self.assembler_agents,
+                                lambda k: k not in self.failed, round(self.senses.t, 6))
         self.crew.act(self.a_cmds, self.d_cmds)
         self.crew.actuate()
         self.end.record(self.tick)
@@ -397,16 +398,12 @@ class PhysicsWorld:
         """Robot `robot` ("assembler1", "deliverer0") fails at time `at` (s): its radio and
         actuators stop where it is, it stays a body the others drive round, and a part in
         its hand or cradle is let go and lies where it falls (lost). No agent is told."""
-        na, nd = self.config.assemblers, self.config.deliverers
-        teams = {"assembler": (0, na), "deliverer": (na, nd)}
-        kind = next((k for k in teams if robot.startswith(k)), "")
-        index = robot[len(kind):]
-        if not kind or not index.isdigit() or not 0 <= int(index) < teams[kind][1]:
-            raise ConfigError(f"no robot {robot!r}: the team is assembler0-assembler{na - 1} "
-                              f"and deliverer0-deliverer{nd - 1}")
-        self.failing[teams[kind][0] + int(index)] = float(at)
-        if kind == "assembler":
-            self.silent[int(index)] = float(at)
+        na = self.config.assemblers
+        kind, index = parse_robot(robot, na, self.config.deliverers)
+        assembler = kind is RobotKind.ASSEMBLER
+        self.failing[index if assembler else na + index] = float(at)
+        if assembler:
+            self.silent[index] = float(at)
 
     def _fail_due(self) -> None:
         """Robots whose failure is due stop now (see `fail_robot`)."""
@@ -429,15 +426,6 @@ class PhysicsWorld:
                                   "lost_part": lost, "detected_at": None})
             self.crew.journal.event("failed", robot=body.name, state=state.value,
                                     lost_part=lost)
-
-    def _watch_detection(self) -> None:
-        """For the record: when a surviving assembler first counted a failed one gone."""
-        for f in self.failures:
-            if f["detected_at"] is None and f["robot"].startswith("assembler"):
-                i = int(f["robot"][len("assembler"):])
-                if any(i in a.roster.gone for k, a in enumerate(self.assembler_agents)
-                       if k not in self.failed):
-                    f["detected_at"] = round(self.senses.t, 6)
 
     def finish(self, reason: str | None) -> PhysicsResult:
         return self.end.result(reason, self.tick)
