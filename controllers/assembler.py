@@ -28,6 +28,7 @@ from trussim.controllers.messages import (
     Command,
     reached,
 )
+from trussim.controllers.reveal import RevealedDensity, remember_starts
 from trussim.controllers.virtual_centre import TICK_SLACK, Roster, VirtualCentre
 from trussim.models.truss import Truss
 
@@ -48,7 +49,8 @@ class AssemblerAgent:
 
     def __init__(self, robot_id: int, truss: Truss, rules: BuildRules,
                  coverage: EqualMassCoverage, centre: np.ndarray, *,
-                 comm_range: float = np.inf, max_speed: float = 1.0):
+                 comm_range: float = np.inf, max_speed: float = 1.0,
+                 reveal: RevealedDensity | None = None):
         self.id = robot_id
         self.truss = truss
         self.rules = rules
@@ -95,6 +97,10 @@ class AssemblerAgent:
         self._promises = 0  # changes to `promised` so far
         self.held: str | None = None
         self.task: int | None = None  # slot being assembled
+        self.started: float | None = None  # when it began assembling `task`
+        #: construction in order: the revealed phi_t it partitions by (Sec. IV-B)
+        self.reveal = reveal
+        self._starts: dict[int, float] = {}  # slot: when its assembly began, as heard
         #: width of the kernel that scores how much unbuilt structure surrounds a slot
         self.demand_scale = DEMAND_SCALE_PER_LINK * min(lt.length
                                                         for lt in truss.link_types.values())
@@ -153,7 +159,8 @@ class AssemblerAgent:
 
     def _options(self) -> list[int]:
         """Slots of its region it could fill now (none that a robot it hears is assembling)."""
-        options = self.rules.placeable_slots(self.region, self.known_placed)
+        mask = self.rules.placeable_mask(self._known_frozen)
+        options = [k for k in self.region if mask[k]]
         if not self.claimed:
             return options
         return [k for k in options if k not in self.claimed or k == self.task]
@@ -202,11 +209,11 @@ class AssemblerAgent:
         mine = owners == self.id
         if self.task is not None:
             mine[self.task] = True
-        self.region = tuple(int(k) for k in np.flatnonzero(mine))
+        self.region = tuple(np.flatnonzero(mine).tolist())
         cell = self.cover.cell
         self.neighbours = cell.neighbours if cell is not None else ()
         local = (owners[:, None] == np.array((self.id, *self.neighbours))[None, :]).any(axis=1)
-        self.nearby = tuple(int(k) for k in np.flatnonzero(local))
+        self.nearby = tuple(np.flatnonzero(local).tolist())
 
     def broadcast(self, position: np.ndarray, time: float = 0.0) -> AssemblerBroadcast:
         """What it tells the others; rebuilt only when something in it changed (a robot on
@@ -214,11 +221,12 @@ class AssemblerAgent:
         cover, roster = self.cover, self.roster
         # (the promises by their count of changes, the centre by its count of moves; the
         # demand follows the region's cell once it works)
-        work_key = (self.state, self.held, self.task, self._promises, len(self.known_placed),
+        work_key = (self.state, self.held, self.task, self.started, self._promises,
+                    len(self.known_placed),
                     self.claimed, self.region, self.neighbours,
                     None if self.state is AssemblerState.IDLE else cover.cell)
         cover_key = (cover.moves, cover.mass, cover.settled, cover.resting, roster.team,
-                     roster.gone)
+                     roster.gone, cover.cost_rate)
         where = position.tobytes()
         if work_key == self._work_key and cover_key == self._cover_key:
             if where == self._broadcast_where:
@@ -247,7 +255,8 @@ class AssemblerAgent:
         content = {**self._work, **self._cover_part, "version": self._version,
                    "cover_version": self._cover_version}
         # (what another assembler takes in: what is placed, what is claimed, the partition)
-        peer_key = (content["placed"], content["task"], self._cover_version)
+        peer_key = (content["placed"], content["task"], content["task_since"],
+                    self._cover_version)
         if self._peer_key is None or peer_key[0] is not self._peer_key[0] or \
                 peer_key[1:] != self._peer_key[1:]:
             self._peer_version += 1
@@ -260,7 +269,8 @@ class AssemblerAgent:
             self._said_centre = self.centre.copy()
         cover = self.cover
         return dict(centre=self._said_centre, mass=cover.mass, team=self.roster.team,
-                    gone=self.roster.gone, settled=cover.settled, covering=not cover.resting)
+                    gone=self.roster.gone, settled=cover.settled, covering=not cover.resting,
+                    cost_rate=cover.cost_rate)
 
     def _work_content(self) -> dict:
         raw = self.placeable_counts()
@@ -271,7 +281,7 @@ class AssemblerAgent:
             placeable=tuple(max(0, raw[u] - reserved[u]) for u in self.types),
             can_accept=tuple(u for u in self.types if waiting and raw[u] > 0),
             neighbours=self.neighbours, placed=self._known_frozen, task=self.task,
-            demand_parts=self.demand_parts())
+            task_since=self.started, demand_parts=self.demand_parts())
 
     # -- the state machine ---------------------------------------------------------------
     def choose_slot(self, part_type: str) -> int:
@@ -351,9 +361,11 @@ class AssemblerAgent:
             self.known_placed.add(obs.placed_slot)
             self._placed_changed({obs.placed_slot})
             self.held = None
-            self.task = None
+            self.task = self.started = None
             self.state = AssemblerState.WAITING
         cover = self.cover
+        if self.reveal is not None:
+            news |= self._reveal(obs.time)
         if news or cover.cell is None or (obs.time + TICK_SLACK >= cover.next_tick
                                           and not cover.resting):
             cover.update(obs.time, heard, self._out_of_range, unchanged=not news)
@@ -363,6 +375,21 @@ class AssemblerAgent:
         if not idle and (news or self._region_key is None or self._region_key[1] != self.task):
             self._update_region(self._partners())
         return self._partners()
+
+    def _reveal(self, time: float) -> bool:
+        """The revealed density now, from what it knows placed and the assemblies it hears
+        of (its own included); True if it changed."""
+        tasks = {b.task: b.task_since for b in self._heard
+                 if b.task is not None and b.task_since is not None}
+        if self.started is not None:
+            tasks[self.task] = self.started
+        starts = remember_starts(self._starts, time, self.reveal.reveal_time, tasks,
+                                 self._known_frozen)
+        view = self.reveal.view(time, self._known_frozen, starts)
+        if view is self.cover.view:
+            return False
+        self.cover.view = view
+        return True
 
     def _remember(self, heard: tuple[AssemblerBroadcast, ...]) -> None:
         """The last word of every team member heard so far: a neighbour that has driven out
@@ -410,6 +437,7 @@ class AssemblerAgent:
             goal, action, target = self.work_position(self.task), "approach", self.task
             if reached(obs, goal):
                 self.state = AssemblerState.ASSEMBLING
+                self.started = obs.time
         if self.state is AssemblerState.ASSEMBLING:
             action, target = "place", self.task
         bc = self.broadcast(obs.position, obs.time)

@@ -28,12 +28,15 @@ def slot_owners(truss: Truss, dim: int, own_id: int, own_centre: np.ndarray,
     return ids[order][d2.argmin(axis=1)]  # (argmin takes the first: the lowest id)
 
 
-#: "connected": the placement rules below (a structure grows from its grounded nodes);
+#: "grounded": the placement rules below (a structure grows from its grounded nodes), with
+#: the whole target density from the start;
+#: "connected": the same rules, and the robots partition by the revealed density of Sec. IV-B
+#: (only what the structure reaches; `controllers.reveal`): construction in order;
 #: "free": any unplaced slot, the paper's Sec. III assumption of independent components;
 #: "auto": "free" for a structure lying in the robots' plane (the paper's 2D simulations:
-#: every node rests on the floor, nothing hangs from anything), "connected" for one that
+#: every node rests on the floor, nothing hangs from anything), "grounded" for one that
 #: stands up (gravity: "a 3D structure should be built from the ground up", Sec. IV-B).
-BUILD_ORDERS = ("auto", "connected", "free")
+BUILD_ORDERS = ("auto", "connected", "grounded", "free")
 
 
 def resolve_order(truss: Truss, order: str) -> str:
@@ -42,7 +45,7 @@ def resolve_order(truss: Truss, order: str) -> str:
         raise ConfigError(f"unknown build order {order!r}; choose one of "
                           f"{', '.join(BUILD_ORDERS)}")
     if order == "auto":
-        return "free" if truss.planar else "connected"
+        return "free" if truss.planar else "grounded"
     return order
 
 
@@ -50,8 +53,10 @@ class BuildRules:
     """The placement rules: a connector goes on a grounded node or on a node that a placed
     link touches; a link goes on an edge with at least one end connector placed."""
 
-    def __init__(self, truss: Truss, order: str = "connected"):
+    def __init__(self, truss: Truss, order: str = "grounded"):
         self.order = resolve_order(truss, order)
+        #: construction in order: the density is revealed as the structure grows
+        self.reveals = self.order == "connected"
         self.truss = truss
         slots = truss.slots
         self.n_nodes = len(truss.nodes)
@@ -65,6 +70,39 @@ class BuildRules:
         for k, (u, v) in self.edge_ends.items():
             self.node_links[u].append(k)
             self.node_links[v].append(k)
+
+        # the same rules as arrays, for a mask of every slot at once
+        n = len(slots)
+        self._is_link = np.zeros(n, dtype=bool)
+        self._ground = np.zeros(n, dtype=bool)
+        self._ends = np.zeros((n, 2), dtype=int)
+        for k, (u, v) in self.edge_ends.items():
+            self._is_link[k] = True
+            self._ends[k] = (self.node_slot[u], self.node_slot[v])
+        self._links_at = np.zeros((n, n), dtype=bool)  # [connector slot, link slot]
+        for node, k in self.node_slot.items():
+            self._ground[k] = node in self.grounded
+            self._links_at[k, self.node_links[node]] = True
+        self._masks: dict[frozenset[int], np.ndarray] = {}
+
+    def placeable_mask(self, placed: frozenset[int]) -> np.ndarray:
+        """`placeable` for every slot at once (read-only; remembered by the placed set)."""
+        known = self._masks.get(placed)
+        if known is not None:
+            return known
+        if len(self._masks) > 4096:
+            self._masks.clear()
+        done = np.zeros(len(self.type_of), dtype=bool)
+        done[list(placed)] = True
+        if self.order == "free":
+            known = ~done
+        else:
+            link_ok = self._is_link & (done[self._ends[:, 0]] | done[self._ends[:, 1]])
+            node_ok = ~self._is_link & (self._ground | (self._links_at & done).any(axis=1))
+            known = (link_ok | node_ok) & ~done
+        known.flags.writeable = False
+        self._masks[placed] = known
+        return known
 
     def placeable(self, slot: int, placed: set[int] | frozenset[int]) -> bool:
         if slot in placed:
@@ -82,6 +120,28 @@ class BuildRules:
     def placeable_slots(self, slots: Iterable[int], placed: set[int] | frozenset[int]
                         ) -> list[int]:
         return [k for k in slots if self.placeable(k, placed)]
+
+
+def grounded_parts(rules: BuildRules, placed: Iterable[int]) -> set[int]:
+    """The placed slots joined to the ground through placed parts: connectors on grounded
+    nodes, and whatever a chain of placed links and connectors reaches from them."""
+    placed = set(placed)
+    links_of = rules.node_links
+    reached = {k for k, s in enumerate(rules.truss.slots)
+               if k in placed and len(s.nodes) == 1 and s.nodes[0] in rules.grounded}
+    todo = list(reached)
+    while todo:
+        k = todo.pop()
+        nodes = rules.truss.slots[k].nodes
+        if len(nodes) == 1:  # a connector: its placed links
+            nxt = [e for e in links_of[nodes[0]] if e in placed]
+        else:  # a link: its placed end connectors
+            nxt = [rules.node_slot[n] for n in nodes if rules.node_slot[n] in placed]
+        for e in nxt:
+            if e not in reached:
+                reached.add(e)
+                todo.append(e)
+    return reached
 
 
 def slot_demand(truss: Truss, candidates: Sequence[int], unplaced: Sequence[int],

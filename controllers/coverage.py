@@ -26,7 +26,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from trussim.controllers.voronoi import Cell, cells_for, voronoi_cell
+from trussim.controllers.reveal import DensityRate
+from trussim.controllers.voronoi import (
+    Cell,
+    cells_for,
+    polygon_area,
+    polygon_gaussian_mass,
+    voronoi_cell,
+)
 from trussim.errors import ConfigError
 from trussim.models.density import Density
 
@@ -38,27 +45,37 @@ class Heard(NamedTuple):
     id: int
     position: np.ndarray
     mass: float
+    #: its own term of dH/dt (Eq. 14, in local-product units), as it last said: what a robot
+    #: choosing its gain by Eq. 15 takes from a neighbour (0 while the density is constant)
+    cost_rate: float = 0.0
 
 
 @dataclass(frozen=True)
 class CoverageObservation:
-    """What robot `id` knows when it computes its coverage command."""
+    """What robot `id` knows when it computes its coverage command. `density`: the density
+    it partitions by, if not the controller's own (the revealed phi_t of construction in
+    order), with its time derivative `rate` and `density_key`, the exact bytes both are
+    made from."""
 
     id: int
     position: np.ndarray
     heard: tuple[Heard, ...]
     team_size: int | None = None  # as the robot has learnt it (None: the controller's own)
+    density: Density | None = None
+    rate: DensityRate | None = None
+    density_key: bytes = b""
 
     @functools.cached_property
     def cell_key(self) -> tuple:
         """The inputs its region depends on, exactly (the cell memo's key)."""
         return (self.position.tobytes(), tuple(h.id for h in self.heard),
-                b"".join(h.position.tobytes() for h in self.heard))
+                b"".join(h.position.tobytes() for h in self.heard), self.density_key)
 
     @functools.cached_property
     def command_key(self) -> tuple:
         """The inputs its command depends on, exactly."""
-        return (*self.cell_key, tuple(h.mass for h in self.heard), self.team_size)
+        return (*self.cell_key, tuple(h.mass for h in self.heard), self.team_size,
+                tuple(h.cost_rate for h in self.heard) if self.rate is not None else ())
 
 
 @dataclass(frozen=True)
@@ -77,6 +94,8 @@ class CoverageParams:
     #: maximise the robot's linearised local product (see `local_step_limit`); 1/2 because a
     #: neighbour corrects the same shared face in the same tick. inf gives the bare Eq. 7.
     step_fraction: float = 0.5
+    #: Eq. 12's feed-forward F_i for a density that changes (False: the ablation without it)
+    feed_forward: bool = True
 
     def __post_init__(self) -> None:
         for name in ("gain", "lam", "max_speed", "settle_speed", "settle_imbalance", "dt",
@@ -95,6 +114,10 @@ class CoverageCommand:
     J: np.ndarray
     mass: float
     settled: bool
+    #: F_i of Eq. 11 (normalised masses; 0 while the density is constant) and the robot's own
+    #: term of dH/dt with the velocity it moves at, -J_i . p_i' + F_i (Eqs. 10, 14)
+    feed_forward: float = 0.0
+    cost_rate: float = 0.0
 
 
 #: Regions and commands remembered by inputs; past this many the memo starts afresh.
@@ -115,9 +138,11 @@ class EqualMassCoverage:
         self._memo: dict[tuple, object] = {}
         self._total_mass = density.total_mass
 
-    def unit_mass(self, team_size: int | None = None) -> float:
+    def unit_mass(self, team_size: int | None = None, density: Density | None = None
+                  ) -> float:
         """Mass of an equal share; dividing by it makes an equal split 1 each."""
-        return self._total_mass / (team_size or self.n_robots)
+        total = self._total_mass if density is None else density.total_mass
+        return total / (team_size or self.n_robots)
 
     def _remember(self, key: tuple, value):
         if len(self._memo) >= MEMO_SIZE:
@@ -134,7 +159,10 @@ class EqualMassCoverage:
         ids = np.array([h.id for h in obs.heard], dtype=int)
         pos = (np.array([h.position for h in obs.heard], dtype=float)
                if obs.heard else np.zeros((0, self.density.dim)))
-        return self._remember(key, voronoi_cell(self.density, obs.position, ids, pos))
+        if obs.density is None:
+            return self._remember(key, voronoi_cell(self.density, obs.position, ids, pos))
+        return self._remember(key, voronoi_cell(obs.density, obs.position, ids, pos,
+                                                per_gaussian=True))
 
     def prefetch(self, observations: list[CoverageObservation]) -> None:
         """Work out the regions of many robots in one batch (for speed): each is the cell its
@@ -148,9 +176,27 @@ class EqualMassCoverage:
         for o, cell in zip(todo, cells_for(self.density, requests), strict=True):
             self._remember(("cell", *o.cell_key), cell)
 
-    def mass(self, cell: Cell, team_size: int | None = None) -> float:
+    def partition_masses(self, centres: list[np.ndarray], quiet: frozenset[int],
+                         density: Density, density_key: bytes) -> np.ndarray:
+        """A world's measure of a partition by a density the robots each hold a view of:
+        the masses of the live centres' Voronoi regions over an equal share (the silent get
+        0). A region a robot computed from the same inputs comes from the memo."""
+        live = [i for i in range(len(centres)) if i not in quiet]
+        out = np.zeros(len(centres))
+        if not live:
+            return out
+        unit = density.total_mass / len(live)
+        for i in live:
+            obs = CoverageObservation(i, centres[i], tuple(
+                [Heard(j, centres[j], 0.0) for j in live if j != i]), density=density,
+                density_key=density_key)
+            out[i] = self.region(obs).mass / unit
+        return out
+
+    def mass(self, cell: Cell, team_size: int | None = None, density: Density | None = None
+             ) -> float:
         """Normalised mass M_Vi (1 = an equal share)."""
-        return cell.mass / self.unit_mass(team_size)
+        return cell.mass / self.unit_mass(team_size, density)
 
     def command(self, obs: CoverageObservation, cell: Cell | None = None) -> CoverageCommand:
         """Eq. 7 from the robot's own region and its Voronoi neighbours' broadcast masses."""
@@ -162,7 +208,7 @@ class EqualMassCoverage:
 
     def _command(self, obs: CoverageObservation, cell: Cell) -> CoverageCommand:
         heard_mass = {h.id: h.mass for h in obs.heard}
-        unit = self.unit_mass(obs.team_size)
+        unit = self.unit_mass(obs.team_size, obs.density)
         own = cell.mass / unit
         masses = np.array([own] + [heard_mass[j] for j in cell.neighbours])
         grads = np.concatenate([cell.mass_gradient_self()[None, :] if cell.neighbours
@@ -178,7 +224,11 @@ class EqualMassCoverage:
         # a speed that does not vanish when the robot and its neighbours all hold little mass,
         # as they do right after deployment beside the depot.
         local = float(np.prod(masses))
-        velocity = p.gain * local * J / (J @ J + (p.lam * local) ** 2)
+        if obs.rate is None:
+            velocity = p.gain * local * J / (J @ J + (p.lam * local) ** 2)
+            feed_forward = 0.0
+        else:
+            velocity, feed_forward = self._tracking(obs, cell, masses, J, local, unit)
         speed = math.sqrt(velocity @ velocity)  # (np.linalg.norm's own arithmetic)
         if speed > p.max_speed:
             velocity *= p.max_speed / speed
@@ -192,8 +242,56 @@ class EqualMassCoverage:
                 velocity *= limit / (speed * p.dt)
                 speed = limit / p.dt
         imbalance = float(np.abs(masses - 1.0).max())
-        settled = speed < p.settle_speed or imbalance < p.settle_imbalance
-        return CoverageCommand(velocity, J, own, settled)
+        # (a density that changes is never settled: the partition must follow it)
+        settled = obs.rate is None and (speed < p.settle_speed
+                                        or imbalance < p.settle_imbalance)
+        return CoverageCommand(velocity, J, own, settled, feed_forward,
+                               feed_forward - float(J @ velocity))
+
+    def _tracking(self, obs: CoverageObservation, cell: Cell, masses: np.ndarray,
+                  J: np.ndarray, local: float, unit: float) -> tuple[np.ndarray, float]:
+        """Eq. 12 for a density that changes: p_i' = J_i (k_i + F_i) / (|J_i|^2 + lambda_i^2),
+        with F_i of Eq. 11 and the gain k_i chosen by Eq. 15. Returns p_i' and F_i.
+
+        Sign: with F_i = -prod_{N_i} M_j dM_i/dt (Eq. 11), robot i's term of dH/dt (Eq. 10,
+        over the product of the masses outside its neighbourhood) is -J_i . p_i' + F_i, which
+        this velocity makes (-k_i |J_i|^2 + lambda_i^2 F_i) / (|J_i|^2 + lambda_i^2) (the form
+        of Eq. 14; Eq. 12 as printed, with k - F_i, would add the density's term twice). The
+        masses are normalised by the revealed total, so dM_i/dt counts the share growing too.
+        """
+        p = self.params
+        rate = obs.rate
+        n = obs.team_size or self.n_robots
+        inflow = 0.0
+        if cell.polygon is not None and len(cell.polygon) >= 3:
+            inflow = _inflow(cell, obs.density, rate)
+        own = masses[0]
+        dm_dt = (inflow - own * rate.total / n) / unit
+        feed_forward = -float(np.prod(masses[1:])) * dm_dt if p.feed_forward else 0.0
+        jj = float(J @ J)
+        lam2 = (p.lam * local) ** 2
+        gain = p.gain * local
+        if jj > 0.0 and p.feed_forward:
+            # Eq. 15: its own term plus what its Voronoi neighbours last said of theirs is not
+            # positive (the masses beyond the neighbourhood, unknown to it, taken as equal)
+            said = {h.id: h.cost_rate for h in obs.heard}
+            others = sum(said.get(j, 0.0) for j in cell.neighbours)
+            gain = max(gain, (lam2 * feed_forward + others * (jj + lam2)) / jj)
+        return J * (gain + feed_forward) / (jj + lam2), feed_forward
+
+
+def _inflow(cell: Cell, density: Density, rate: DensityRate) -> float:
+    """The integral over the region of d phi_t / dt, in closed form: a Gaussian being brought
+    in contributes its revealed mass in the region times its rate over its revealed weight
+    (the same Gaussian), one not yet begun its whole weight's content, times its rate."""
+    rising = rate.weights > 0.0
+    shown = rising & (density.weights > 0.0)
+    flow = float(cell.gaussian_mass[shown] @ (rate.weights[shown] / density.weights[shown]))
+    unseen = np.flatnonzero(rising & ~shown)
+    if unseen.size:
+        flow += polygon_gaussian_mass(cell.polygon, density.centres[unseen],
+                                      rate.weights[unseen], density.sigma)
+    return flow + rate.floor * polygon_area(cell.polygon)
 
 
 def local_step_limit(masses: np.ndarray, slopes: np.ndarray) -> float:

@@ -42,6 +42,7 @@ from trussim.controllers.messages import (
     Promise,
     reached,
 )
+from trussim.controllers.reveal import RevealedDensity, remember_starts
 from trussim.errors import ConfigError
 from trussim.models.density import Density
 
@@ -65,7 +66,9 @@ class DelivererAgent:
     def __init__(self, robot_id: int, density: Density, part_types: tuple[str, ...],
                  depot: np.ndarray, policy: str, rng: np.random.Generator,
                  max_retries: int = 3, patience: float = PATIENCE,
-                 depot_patience: float = DEPOT_PATIENCE):
+                 depot_patience: float = DEPOT_PATIENCE, reveal: RevealedDensity | None = None):
+        """`reveal`: construction in order; targets are drawn from the revealed phi_t as
+        this robot knows it (the placements and tasks it has heard of)."""
         if policy not in POLICIES:
             raise ConfigError(f"unknown delivery policy {policy!r}; choose one of "
                               f"{', '.join(POLICIES)}")
@@ -94,6 +97,10 @@ class DelivererAgent:
         self._stuck: frozenset[int] = frozenset()  # busy in one state for over `patience`
         self._asked: tuple[str, float] | None = None  # type asked for at the depot, since
         self._left_alone: dict[str, float] = {}  # type -> until when it asks for others
+        self.reveal = reveal
+        self._placed: frozenset[int] = frozenset()  # slots it has heard are placed
+        self._starts: dict[int, float] = {}  # slot: when its assembly began, as heard
+        self._now = 0.0
 
     # -- decisions -----------------------------------------------------------------------
     def owner_of(self, q: np.ndarray, heard: dict[int, AssemblerBroadcast]) -> int | None:
@@ -154,8 +161,26 @@ class DelivererAgent:
         return self.types[max(in_stock, key=lambda k: (stock[k], -k))]
 
     # -- the state machine ---------------------------------------------------------------
+    def _learn(self, obs: DelivererObservation) -> None:
+        """What the revealed density is made of: placements and tasks it hears of."""
+        self._now = obs.time
+        for b in obs.heard:
+            if not b.placed <= self._placed:
+                self._placed = self._placed | b.placed
+        remember_starts(self._starts, obs.time, self.reveal.reveal_time,
+                        {b.task: b.task_since for b in obs.heard
+                         if b.task is not None and b.task_since is not None}, self._placed)
+
+    def sample_target(self) -> np.ndarray:
+        """t ~ phi_t (Algorithm 1): the target density, or the revealed one as it knows it."""
+        if self.reveal is None:
+            return self.density.sample(self.rng)
+        return self.reveal.view(self._now, self._placed, self._starts).density.sample(self.rng)
+
     def step(self, obs: DelivererObservation) -> Command:
         heard = {b.id: b for b in obs.heard}
+        if self.reveal is not None:
+            self._learn(obs)
         messages: list[tuple[int, Promise]] = []
         action = None
         target = None
@@ -264,7 +289,7 @@ class DelivererAgent:
         # Algorithm 1: t ~ phi_t; fetch what the robots around t can place now (from what it
         # hears here, else from what it heard last)
         if self.target is None or not self._target_fresh:
-            self.target = self.density.sample(self.rng)
+            self.target = self.sample_target()
             self._target_fresh = True
         known = {**self.last_heard, **heard}
         part_type = self.choose_type(self._stock_to_ask(obs),
@@ -284,5 +309,5 @@ class DelivererAgent:
             self.returning = True
             self.state = DelivererState.TO_SOURCE
         else:
-            self.target = self.density.sample(self.rng)
+            self.target = self.sample_target()
             self.state = DelivererState.TO_TARGET

@@ -63,6 +63,12 @@ class AssemblerBroadcast:
     settled: bool = True  # its coverage met its settling rule at its last decision
     covering: bool = False  # its coverage will act on the next tick
     task: int | None = None  # the slot it is assembling or going to: no one else takes it
+    #: when it began assembling `task` (None until it does): construction in order reveals
+    #: the slots the part opens from then on (Algorithm 3)
+    task_since: float | None = None
+    #: its own term of dH/dt at its last coverage decision (Eqs. 14-15; 0 while the density
+    #: it partitions by is constant)
+    cost_rate: float = 0.0
     demand_parts: tuple[int, ...] = ()  # per type: unplaced, unpromised parts of its region
     #: counts its changes of everything but `position` (a robot on the move resends the
     #: rest as it was: listeners skip what they have already taken in)

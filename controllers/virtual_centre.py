@@ -26,6 +26,7 @@ from trussim.controllers.coverage import (
     EqualMassCoverage,
     Heard,
 )
+from trussim.controllers.reveal import RevealView
 from trussim.controllers.voronoi import Cell
 
 #: A coverage tick is due this close to its time (ticks fall on sums of dt).
@@ -49,6 +50,7 @@ class Announcement(Protocol):
     gone: frozenset[int]
     settled: bool
     said_at: float  # when it said where it is
+    cost_rate: float  # its own term of dH/dt (Eq. 15)
 
 
 @dataclass
@@ -167,9 +169,13 @@ class VirtualCentre:
         self.next_tick = -np.inf
         self._decided: tuple | None = None  # the inputs of its last decision
         self._inputs: tuple | None = None  # the inputs it has now
+        self._where: tuple | None = None  # ... their centres and team
         self._obs: CoverageObservation | None = None  # ... and the observation they are from
         self._rests = False  # `resting`, as of its last update
         self.moves = 0
+        self.cost_rate = 0.0  # its own term of dH/dt at its last decision (Eq. 14)
+        self.feed_forward = 0.0  # F_i at its last decision (Eq. 11)
+        self.view: RevealView | None = None  # the revealed density it partitions by
 
     @property
     def resting(self) -> bool:
@@ -179,8 +185,13 @@ class VirtualCentre:
     def observation(self, heard: Sequence[Announcement]) -> CoverageObservation:
         """What its region and command are computed from (the same for a batch prefetch)."""
         team = self.roster.team
+        view = self.view
+        if view is None:
+            return CoverageObservation(self.id, self.centre, tuple(
+                [Heard(b.id, b.centre, b.mass) for b in heard if b.id in team]), len(team))
         return CoverageObservation(self.id, self.centre, tuple(
-            [Heard(b.id, b.centre, b.mass) for b in heard if b.id in team]), len(team))
+            [Heard(b.id, b.centre, b.mass, b.cost_rate) for b in heard if b.id in team]),
+            len(team), view.density, view.rate, view.key)
 
     def update(self, time: float, heard: Sequence[Announcement],
                remembered: Sequence[Announcement] = (), *, unchanged: bool = False) -> bool:
@@ -191,7 +202,8 @@ class VirtualCentre:
 
         It decides only when what it hears is what it heard the round before: the masses its
         neighbours broadcast then belong to the centres they broadcast (each tick takes three
-        rounds: a move, the new regions' masses, and a quiet round)."""
+        rounds: a move, the new regions' masses, and a quiet round). `view` in the robot's
+        `view`: the revealed density it partitions by, if any."""
         if unchanged and self._obs is not None:
             obs, inputs = self._obs, self._inputs
         else:
@@ -199,18 +211,23 @@ class VirtualCentre:
             partners = sorted((*heard, *remembered), key=_by_id) if remembered else heard
             obs = self._obs = self.observation(partners)
             self.cell = self.controller.region(obs)
-            self.mass = self.controller.mass(self.cell, obs.team_size)
+            self.mass = self.controller.mass(self.cell, obs.team_size, obs.density)
             # (a member that drove out of range said last that it was settled, and its
             # centre still bounds the region: its leaving is no news)
             inputs = (obs.command_key, tuple([b.settled for b in partners]))
-        quiet = inputs == self._inputs
-        self._inputs = inputs
+        # (a density that changes with time changes the masses at every instant: then the
+        # masses heard belong to the centres heard once the centres are those of the round
+        # before, and a tick decides on them, one instant's change of density late)
+        where = (*inputs[0][:3], inputs[0][5])
+        quiet = inputs == self._inputs or (obs.rate is not None and where == self._where)
+        self._inputs, self._where = inputs, where
         self._rests = self._all_settled and inputs == self._decided
         if not quiet or time + TICK_SLACK < self.next_tick or self.resting:
             return False
         command = self.controller.command(obs, self.cell)
         self._decided = inputs
         self.settled = command.settled
+        self.cost_rate, self.feed_forward = command.cost_rate, command.feed_forward
         self._all_settled = self._rests = command.settled and all(inputs[1])
         self.next_tick = time + self.dt
         if self._all_settled:

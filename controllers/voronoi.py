@@ -373,17 +373,20 @@ def cells_for(density: Density, requests: list[tuple[np.ndarray, np.ndarray, np.
 
 def voronoi_cell(
     density: Density, position: np.ndarray, neighbour_ids: np.ndarray,
-    neighbour_positions: np.ndarray,
+    neighbour_positions: np.ndarray, per_gaussian: bool = False,
 ) -> Cell:
-    """Robot i's region V_i from its own position and the positions it heard (Eq. 2)."""
+    """Robot i's region V_i from its own position and the positions it heard (Eq. 2).
+    `per_gaussian`: work out the per-Gaussian masses in the same pass (a robot that wants
+    them for every region it computes: construction in order's changing density)."""
     p = np.asarray(position, dtype=float)
     ids, diff, offsets = _bisectors(p, neighbour_ids, neighbour_positions)
     site = density.site
     if density.dim == 2:
-        ((mass, faces, verts, _),) = _integrate_regions(
+        ((mass, faces, verts, by_gaussian),) = _integrate_regions(
             site.lower, site.upper, [_Region(diff, offsets, ids, p, density.weights)],
-            density.centres, density.sigma, density.floor)
-        return _assemble(mass, faces, diff, ids, dim=2, polygon=verts, source=density)
+            density.centres, density.sigma, density.floor, per_gaussian)
+        return _assemble(mass, faces, diff, ids, dim=2, polygon=verts,
+                         source=by_gaussian if per_gaussian else density)
     return _voronoi_cell_3d(density, p, ids, diff, offsets)
 
 

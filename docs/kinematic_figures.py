@@ -60,7 +60,7 @@ def main() -> None:
           f"ln ln n / ln 2 = {np.log(np.log(N)) / np.log(2):.2f} parts (m = {m_parts}, "
           f"n = {N})")
     for order, policy in (("auto", "local-max"), ("auto", "probabilistic"),
-                          ("connected", "local-max"), ("connected", "probabilistic")):
+                          ("grounded", "local-max"), ("grounded", "probabilistic")):
         dev = deviations(policy, seeds, order)
         for key, unit in zip(KEYS, ("mass units", "parts", "parts counted"), strict=True):
             d = dev[key]

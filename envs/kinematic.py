@@ -37,6 +37,7 @@ from trussim.controllers.messages import (
     DelivererState,
     Promise,
 )
+from trussim.controllers.reveal import RevealedDensity
 from trussim.envs import runner
 from trussim.envs.coverage_run import (
     CoverageRun,
@@ -213,6 +214,7 @@ class _Assembler:
     held: str | None = None  # type of the part in its hands
     task: int | None = None  # the slot it is assembling
     busy_until: float = math.inf  # when that assembly is done
+    started: float = math.inf  # when it began
     received_from: int | None = None  # news: the deliverer whose hand-over it took
     placed_slot: int | None = None  # news: the slot it finished
     inbox: list[Promise] = field(default_factory=list)
@@ -329,6 +331,10 @@ class KinematicWorld:
                               "structure, dimension, team size and parameters")
         self.coverage = coverage or EqualMassCoverage(self.density, config.assemblers, params)
         self.rules = BuildRules(truss, config.order)
+        #: construction in order: the density the robots partition by is revealed as the
+        #: structure grows, at the rate phi_t / T_a (Sec. IV-B)
+        self.reveal = (RevealedDensity(self.density, self.rules, config.assembly_time)
+                       if self.rules.reveals else None)
         self.types = truss.part_types
         self.depot = depot_position(self.density)
         self._depot_bytes = self.depot.tobytes()  # a deliverer is at the depot: these bytes
@@ -386,10 +392,12 @@ class KinematicWorld:
         initial = self._initial
         seeds = self.rng.spawn(nd)
         assemblers = [AssemblerAgent(i, self.truss, self.rules, self.coverage, initial[i],
-                                     comm_range=cfg.comm_range, max_speed=cfg.speed)
+                                     comm_range=cfg.comm_range, max_speed=cfg.speed,
+                                     reveal=self.reveal)
                       for i in range(na)]
         deliverers = [DelivererAgent(j, self.density, self.types, self.depot, cfg.policy,
-                                     seeds[j], cfg.max_retries) for j in range(nd)]
+                                     seeds[j], cfg.max_retries, reveal=self.reveal)
+                      for j in range(nd)]
         bodies = [_Assembler(_Mover(initial[i].copy())) for i in range(na)]
         d_movers = [_Mover(self.depot.copy()) for _ in range(nd)]
         self.state = BuildState(
@@ -571,6 +579,8 @@ class KinematicWorld:
         bit, when it has heard from every one of them, now or before, since they last moved;
         it then finds the cell in the coverage memo)."""
         s = self.state
+        if self.reveal is not None:  # (each robot's density is its own view)
+            return
         centres = tuple(b.centre for b in s.broadcasts)
         if s.prefetched is not None and all(
                 a is b for a, b in zip(centres, s.prefetched, strict=True)):
@@ -686,6 +696,7 @@ class KinematicWorld:
         for i, (body, c) in enumerate(zip(s.bodies, a_cmds, strict=True)):
             if c.action == Action.PLACE and body.task is None:
                 body.task = int(c.target)
+                body.started = s.t
                 body.busy_until = s.t + self.config.assembly_time
                 changed = True
                 self._event(EventKind.ASSEMBLING, robot=f"assembler{i}",
@@ -816,15 +827,25 @@ class KinematicWorld:
 
     def _record_coverage(self) -> None:
         s = self.state
-        s.first.record(np.array([a.centre for a in s.assemblers]),
-                       team_masses(s.assemblers, self.coverage.unit_mass(1)))
+        s.first.record(np.array([a.centre for a in s.assemblers]), self._masses())
 
     def _partition_reason(self) -> str | None:
         """Why the first coverage's regions are no partition of Q (robots that hear no one
         each claim what they see), or None."""
+        return unsettled_reason(self._masses(), self.config.comm_range)
+
+    def _masses(self, quiet: frozenset[int] = frozenset()) -> np.ndarray:
+        """Each region's mass over an equal share, as the world sees them: the robots' own
+        regions, or in construction in order the partition of the true revealed density by
+        the live centres (robots hold their own views of it)."""
         s = self.state
-        return unsettled_reason(team_masses(s.assemblers, self.coverage.unit_mass(1)),
-                                self.config.comm_range)
+        if self.reveal is None:
+            return team_masses(s.assemblers, self.coverage.unit_mass(1), quiet)
+        tasks = {b.task: b.started for b in s.bodies if b.task is not None}
+        view = self.reveal.view(s.t, frozenset(np.flatnonzero(self.ledger.slot_placed).tolist()),
+                                tasks)
+        return self.coverage.partition_masses([a.centre for a in s.assemblers], quiet,
+                                              view.density, view.key)
 
     def _record_deviation(self) -> None:
         """The balance at a hand-over: in mass units, and in parts counted."""
@@ -853,7 +874,7 @@ class KinematicWorld:
         s = self.state
         n, dim = len(s.movers), self.config.dim
         positions = np.array([m.position for m in s.movers]).reshape(n, dim)
-        masses = team_masses(s.assemblers, self.coverage.unit_mass(1), s.quiet)
+        masses = self._masses(s.quiet)
         H = cost(np.delete(masses, list(s.quiet)))
         s.record.rows.append(algorithm_row(s.t, positions, s.assemblers, s.deliverers,
                                            np.array([a.centre for a in s.assemblers]),

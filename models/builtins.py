@@ -149,15 +149,19 @@ def _cell_links(cells: Iterable[tuple[int, int]]) -> dict[tuple, str]:
     return links
 
 
-def planar_letter(name: str, letter: Letter, pitch: float = PLANAR_PITCH) -> Truss:
-    """The letter lying in the x-y plane (z = 0), rows along +y; grounded along y = 0."""
+def planar_letter(name: str, letter: Letter, pitch: float = PLANAR_PITCH,
+                  corner: bool = False) -> Truss:
+    """The letter lying in the x-y plane (z = 0), rows along +y; grounded along y = 0, or
+    (`corner`) at its lower left node only: the paper's bridge "built from the lower left
+    corner" (Fig. 7), where everything grows from one node."""
     _check_edge_connected(letter)
     links = _cell_links(letter.cells())
     points = sorted({p for link in links for p in link}, key=lambda p: (p[1], p[0]))
     index = {p: k for k, p in enumerate(points)}
     nodes = np.array([[i * pitch, j * pitch, 0.0] for i, j in points])
     edges = sorted((index[a], index[b], t) for (a, b), t in links.items())
-    grounded = tuple(index[p] for p in points if p[1] == 0)
+    grounded = (tuple(index[p] for p in points if p[1] == 0) if not corner
+                else (index[min(points, key=lambda p: (p[1], p[0]))],))
     return Truss(
         name,
         nodes,
@@ -219,6 +223,7 @@ def _on_outline(a: tuple[int, int], b: tuple[int, int], cells: set[tuple[int, in
 BUILDERS = {
     "a-bridge": lambda: planar_letter("a-bridge", A_PLANAR),
     "m-bridge": lambda: planar_letter("m-bridge", M_PLANAR),
+    "a-bridge-corner": lambda: planar_letter("a-bridge-corner", A_PLANAR, corner=True),
     "a-bridge-3d": lambda: solid_letter("a-bridge-3d", A_SOLID),
     "m-bridge-3d": lambda: solid_letter("m-bridge-3d", M_SOLID),
 }

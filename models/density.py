@@ -17,6 +17,7 @@ free-flying robots (the paper allows N = 3).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -95,7 +96,7 @@ class Density:
     def dim(self) -> int:
         return self.site.dim
 
-    @property
+    @functools.cached_property
     def total_mass(self) -> float:
         """Integral of phi_t over Q, in closed form (a box is a product of 1D intervals)."""
         hi = ndtr((self.site.upper - self.centres) / self.sigma)

@@ -266,7 +266,7 @@ CASES: tuple[Case, ...] = (
          names=("--limit", "nodes")),
     Case("order-free-physics", "flag", "physics --order free",
          build("a-bridge-3d", "--world", "physics", "--order", "free"),
-         names=("'free'", "auto or connected")),
+         names=("'free'", "auto, grounded or connected")),
     Case("partition-unheard", "flag", "partition --comm-range 0.01 (robots hear no one)",
          ("partition", "a-bridge", "--robots", "4", "--comm-range", "0.01", "--json"), code=1,
          names=('"settled": false', "not a partition", "add up to 16")),

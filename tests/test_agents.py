@@ -51,7 +51,7 @@ def test_build_rules(truss):
     assert not rules.placeable(node_slot[g], {node_slot[g]})  # already placed
     free = BuildRules(truss, "free")
     assert free.placeable(node_slot[inner], set())
-    with pytest.raises(ConfigError, match="connected, free"):
+    with pytest.raises(ConfigError, match="connected, grounded, free"):
         BuildRules(truss, "sideways")
 
 

@@ -337,7 +337,8 @@ def test_physics_refuses_free_order(tmp_path):
     """Free order would leave a link with nothing built to weld it to."""
     code, out, err = run_cli("build", "a-bridge-3d", "--world", "physics", "--order", "free",
                              "--out", "run", "--json")
-    assert_refused(code, out, err, ["connected order only", "'free'", "auto or connected"])
+    assert_refused(code, out, err, ["from the ground up only", "'free'",
+                                    "auto, grounded or connected"])
     assert listing(tmp_path) == []
 
 

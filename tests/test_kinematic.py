@@ -30,9 +30,9 @@ def test_ten_and_ten_build_the_a_bridge():
 
 
 def test_build_order_is_respected():
-    """Connected order: every part goes on a slot touching what is already built."""
+    """Grounded order: every part goes on a slot touching what is already built."""
     truss = load_structure("a-bridge")
-    r = run(assemblers=4, deliverers=4, order="connected")
+    r = run(assemblers=4, deliverers=4, order="grounded")
     placed_nodes, placed_edges = set(), set()
     key_to_slot = {s.key: s for s in truss.slots}
     for e in (e for e in r.events if e["event"] == "placed"):
@@ -133,16 +133,18 @@ def test_local_max_keeps_the_demand_balanced():
     assert np.mean(local_n) <= 0.85 * np.mean(prob_n), (local_n, prob_n)  # measured: 0.70
 
 
-def test_auto_order_is_free_lying_down_and_connected_standing_up():
+def test_auto_order_is_free_lying_down_and_grounded_standing_up():
     for name, order in (("a-bridge", "free"), ("m-bridge", "free"),
-                        ("a-bridge-3d", "connected"), ("m-bridge-3d", "connected")):
+                        ("a-bridge-3d", "grounded"), ("m-bridge-3d", "grounded")):
         assert resolve_order(load_structure(name), "auto") == order
-        assert BuildRules(load_structure(name)).order == "connected"  # the rules' own default
+        assert BuildRules(load_structure(name)).order == "grounded"  # the rules' own default
     truss = load_structure("a-bridge")
     assert resolve_order(truss, "connected") == "connected"
-    with pytest.raises(ConfigError, match=r"build order 'upside-down'.*auto, connected, free"):
+    assert BuildRules(truss, "connected").reveals and not BuildRules(truss, "grounded").reveals
+    with pytest.raises(ConfigError,
+                       match=r"build order 'upside-down'.*auto, connected, grounded, free"):
         resolve_order(truss, "upside-down")
     # the build reports the order it used
     assert run(assemblers=2, deliverers=2).summary["order"] == "free"
-    assert run(assemblers=2, deliverers=2, order="connected").summary["order"] == "connected"
-    assert run("a-bridge-3d", assemblers=2, deliverers=2).summary["order"] == "connected"
+    assert run(assemblers=2, deliverers=2, order="grounded").summary["order"] == "grounded"
+    assert run("a-bridge-3d", assemblers=2, deliverers=2).summary["order"] == "grounded"

@@ -106,10 +106,13 @@ def make_parser() -> argparse.ArgumentParser:
                        help="communication range (m); default 6 (kinematic), 10 (physics)")
     build.add_argument("--policy", choices=("local-max", "probabilistic"),
                        default="local-max", help="how a deliverer picks its assembler")
-    build.add_argument("--order", choices=("auto", "connected", "free"), default="auto",
-                       help="build order: connected (from the grounded nodes), free (any slot, "
-                            "paper Sec. III), auto (free for a structure lying in the robots' "
-                            "plane, connected for one that stands; physics: connected)")
+    build.add_argument("--order", choices=("auto", "connected", "grounded", "free"),
+                       default="auto",
+                       help="build order: connected (construction in order, Sec. IV-B: from "
+                            "the grounded nodes, partitioning by the revealed density), "
+                            "grounded (from the grounded nodes, the whole density known), free "
+                            "(any slot, paper Sec. III), auto (free for a structure lying in "
+                            "the robots' plane, grounded for one that stands)")
     build.add_argument("--dim", type=int, choices=(2, 3), default=argparse.SUPPRESS,
                        help="2: ground robots, 3: free-flying robots, kinematic world only "
                             "(default: 2)")

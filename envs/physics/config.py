@@ -15,7 +15,7 @@ class PhysicsConfig:
     assemblers: int = 4
     deliverers: int = 4
     policy: str = "local-max"
-    order: str = "connected"
+    order: str = "auto"  # "grounded" (what auto means here) or "connected" (in order)
     #: metres: more than the kinematic world's 6, because the depot lies 4.6 to 9 m from the
     #: a-bridge-3d and a deliverer there chooses what to fetch from what the assemblers
     #: around its next target say they can place (it falls back to its memory and to the
@@ -47,10 +47,10 @@ class PhysicsConfig:
                 raise ConfigError(f"{name} must be positive, got {getattr(self, name)}")
         if self.settle_time < 0:
             raise ConfigError(f"settle_time must be >= 0, got {self.settle_time}")
-        if self.order not in ("auto", "connected"):
-            raise ConfigError(f"the physics world builds in connected order only (a part is "
+        if self.order not in ("auto", "grounded", "connected"):
+            raise ConfigError(f"the physics world builds from the ground up only (a part is "
                               f"welded to the parts already built), got order {self.order!r}; "
-                              "choose auto or connected")
+                              "choose auto, grounded or connected")
         if not isinstance(self.params, PhysicsParams):
             raise ConfigError(f"params must be a PhysicsParams, got {type(self.params).__name__}")
         object.__setattr__(self, "failures", check_failures(

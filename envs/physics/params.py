@@ -19,6 +19,11 @@ from trussim.models.robots import ASSEMBLER, DELIVERER, TIMESTEP
 class ControlParams:
     dt: float = 0.02  # s: skills (bases, arms, gates) run at 50 Hz ...
     decide_every: int = 5  # ... and the agents decide every 5th tick (10 Hz)
+    #: s: T_a of construction in order (--order connected): the slots a part opens are
+    #: revealed over this long from the start of its assembly, or at once when it is placed
+    #: if that comes first. The mean duration of a placement (ASSEMBLING to placed) over the
+    #: 240 of the default a-bridge-3d build (median 1.73 s, 10-90 % 0.82-2.96 s).
+    reveal_time: float = 2.0
 
     @property
     def substeps(self) -> int:

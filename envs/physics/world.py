@@ -29,6 +29,7 @@ from trussim.controllers.messages import (
     DelivererObservation,
 )
 from trussim.controllers.navigation import Box
+from trussim.controllers.reveal import RevealedDensity, remember_starts
 from trussim.envs import runner
 from trussim.envs.coverage_run import CoverageRun, FirstCoverage, unsettled_reason
 from trussim.envs.failures import RobotKind, note_detections, parse_robot, random_failures
@@ -77,7 +78,11 @@ class PhysicsWorld:
         # one coverage tick per decision (Eq. 7 is held for a decision period)
         self.coverage = EqualMassCoverage(self.density, config.assemblers, CoverageParams(
             dt=self.params.control.decide_period))
-        self.rules = BuildRules(truss, "connected")
+        self.rules = BuildRules(truss, "grounded" if config.order == "auto" else config.order)
+        #: construction in order: the robots partition by the revealed density (Sec. IV-B)
+        self.reveal = (RevealedDensity(self.density, self.rules, self.params.control.reveal_time)
+                       if self.rules.reveals else None)
+        self._starts: dict[int, float] = {}  # slot: when its assembly began (the measure)
         self.types = truss.part_types
         self.scene = build_scene(truss, config.assemblers, config.deliverers,
                                  spares=config.spares)
@@ -136,11 +141,13 @@ class PhysicsWorld:
         # through the first coverage (no partition is worked out beforehand)
         self.assembler_agents = [
             AssemblerAgent(i, self.truss, self.rules, self.coverage, self._base(r)[:2],
-                           comm_range=cfg.comm_range, max_speed=ASSEMBLER.max_base_speed)
+                           comm_range=cfg.comm_range, max_speed=ASSEMBLER.max_base_speed,
+                           reveal=self.reveal)
             for i, r in enumerate(sc.assemblers)]
         self.first = FirstCoverage(self.params.control.decide_period)
         self.deliverer_agents = [DelivererAgent(j, self.density, self.types, self.depot.point,
-                                                cfg.policy, seeds[j], cfg.max_retries)
+                                                cfg.policy, seeds[j], cfg.max_retries,
+                                                reveal=self.reveal)
                                  for j in range(nd)]
         self.a_bodies = [AssemblerBody(r, i, self._base(r), Stuck(0.0, self._base(r)[:2]),
                                        weld=r.weld_id) for i, r in enumerate(sc.assemblers)]
@@ -179,8 +186,24 @@ class PhysicsWorld:
     def masses_now(self) -> tuple[np.ndarray, float]:
         """Each region's mass over an equal share of the team as it is (the silent left
         out), and the team's cost (Eq. 4) from them."""
-        masses = team_masses(self.assembler_agents, self.coverage.unit_mass(1), self.quiet)
+        masses = self._masses(self.quiet)
         return masses, cost(np.delete(masses, list(self.quiet)))
+
+    def _masses(self, quiet: frozenset[int] = frozenset()) -> np.ndarray:
+        """The robots' own regions' masses, or in construction in order the partition of the
+        true revealed density (what is placed; what each robot is assembling since when) by
+        the live centres."""
+        agents = self.assembler_agents
+        if self.reveal is None:
+            return team_masses(agents, self.coverage.unit_mass(1), quiet)
+        placed = frozenset(np.flatnonzero(self.ledger.slot_placed).tolist())
+        t = self.senses.t
+        begun = {a.task: a.started for i, a in enumerate(agents)
+                 if a.started is not None and i not in quiet}
+        starts = remember_starts(self._starts, t, self.reveal.reveal_time, begun, placed)
+        view = self.reveal.view(t, placed, starts)
+        return self.coverage.partition_masses([a.centre for a in agents], quiet,
+                                              view.density, view.key)
 
     @property
     def coverage_run(self) -> CoverageRun:
@@ -188,8 +211,7 @@ class PhysicsWorld:
         return self.first.run(self._partition_reason() if self.first.done else None)
 
     def _partition_reason(self) -> str | None:
-        return unsettled_reason(team_masses(self.assembler_agents, self.coverage.unit_mass(1)),
-                                self.config.comm_range)
+        return unsettled_reason(self._masses(), self.config.comm_range)
 
     def _watch_first_coverage(self) -> Step:
         """On a decision tick: a row of the first coverage, or its end (every assembler has
@@ -198,7 +220,7 @@ class PhysicsWorld:
         if first.done:
             return GO_ON
         agents = self.assembler_agents
-        first.record(self.centres, team_masses(agents, self.coverage.unit_mass(1)))
+        first.record(self.centres, self._masses())
         if all(a.state is not AssemblerState.IDLE for a in agents):
             first.end = self.senses.t
             first.wall = time.perf_counter() - self.wall0
