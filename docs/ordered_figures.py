@@ -47,8 +47,8 @@ def kinematic(job: tuple[int, bool, float, int, float]) -> dict:
     out.update(seed=seed, feed_forward=feed_forward, t_a=t_a, n=n, cap=step_fraction,
                completed=s["completed"],
                time=s["construction_time"], dev=s["max_demand_deviation"],
-               dev_parts=s["max_demand_deviation"] / s["mean_part_weight"],
-               dev_counted=s["max_count_deviation"])
+               dev_parts=s["max_demand_deviation_parts"],
+               dev_counted=s["max_demand_deviation_part_counts"])
     return out
 
 
@@ -101,7 +101,7 @@ def main() -> None:
         print(f"physics {folder.name}: completed {s['completed']}, construction time "
               f"{s['construction_time']:.1f} s, H max {f['H_max']:.3g}, masses' spread max "
               f"{f['spread_max']:.3g} (0.95 quantile {f['spread_q95']:.3g}), max deviation "
-              f"{s['max_demand_deviation'] / s['mean_part_weight']:.2f} parts")
+              f"{s['max_demand_deviation_parts']:.2f} parts")
 
 
 if __name__ == "__main__":

@@ -217,3 +217,9 @@ def write_events(events: list[dict], path: Path) -> None:
     with path.open("w") as fh:
         for e in events:
             fh.write(json.dumps(e, sort_keys=True) + "\n")
+
+
+def read_events(path: Path) -> list[dict]:
+    """events.jsonl back, one dict per line (what `write_events` wrote)."""
+    with path.open() as fh:
+        return [json.loads(line) for line in fh if line.strip()]

@@ -64,8 +64,9 @@ def save_figure(fig: Figure, path: str | os.PathLike) -> Path:
     return path
 
 
-def draw_density(ax, density: Density, resolution: int = 160) -> None:
-    """phi_t as a heat map over Q (projected on x-y; summed along z for 3D densities)."""
+def density_grid(density: Density, resolution: int = 160
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """phi_t on a grid over Q: xs, ys and the values (summed along z for 3D densities)."""
     site = density.site
     xs = np.linspace(site.lower[0], site.upper[0], resolution)
     ys = np.linspace(site.lower[1], site.upper[1], resolution)
@@ -75,8 +76,15 @@ def draw_density(ax, density: Density, resolution: int = 160) -> None:
     else:
         zs = np.linspace(site.lower[2], site.upper[2], 24)
         Z = sum(density(np.stack([X, Y, np.full_like(X, z)], axis=-1)) for z in zs)
-    ax.imshow(Z, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]), cmap="YlOrBr",
-              aspect="equal", interpolation="bilinear")
+    return xs, ys, Z
+
+
+def draw_density(ax, density: Density, resolution: int = 160):
+    """phi_t as a heat map over Q (projected on x-y; summed along z for 3D densities); the
+    image, for a caller that redraws a density that changes."""
+    xs, ys, Z = density_grid(density, resolution)
+    return ax.imshow(Z, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]), cmap="YlOrBr",
+                     aspect="equal", interpolation="bilinear")
 
 
 def draw_regions(ax, density: Density, centres: np.ndarray, masses=None) -> None:

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from trussim.envs.runfolder import read_events
 from trussim.envs.states import RecordedStates, read_states
 from trussim.envs.trace import read_trace
 from trussim.errors import ConfigError, TrussimError
@@ -112,6 +113,11 @@ class Run:
         """trace.npz, checked for the keys every picture needs (None if absent)."""
         path = self.path / TRACE
         return read_trace(path) if path.exists() else None
+
+    def events(self) -> list[dict]:
+        """events.jsonl ([] if absent)."""
+        path = self.path / "events.jsonl"
+        return read_events(path) if path.exists() else []
 
     def states(self) -> PhysicsStates:
         path = self.path / STATES

@@ -25,15 +25,23 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Polygon
 
+from trussim.controllers.construction import BuildRules
 from trussim.controllers.messages import (
     ASSEMBLER_CODES,
     DELIVERER_CODES,
     AssemblerState,
     DelivererState,
 )
+from trussim.controllers.reveal import RevealedDensity
 from trussim.errors import ConfigError
 from trussim.models.density import target_density
-from trussim.render.figures import draw_density, robot_colour, save_figure, voronoi_cells
+from trussim.render.figures import (
+    density_grid,
+    draw_density,
+    robot_colour,
+    save_figure,
+    voronoi_cells,
+)
 from trussim.render.interp import earlier_index, lerp_rows
 from trussim.render.runs import PLACED, Run, open_run
 from trussim.render.style import FAILED_CODE, legend_entries, state_colour
@@ -69,6 +77,8 @@ class TopDown:
         self.t1 = float(self.t[-1])
         self.depot = np.asarray(trace.get("depot", np.zeros(2)), dtype=float)[:2]
         self.density = target_density(truss, run.dim)
+        self.reveal = self._revealing(run, truss)
+        self._shown: bytes | None = None  # the revealed density on show
         self.total = len(truss.slots)
         self._cells_key: bytes | None = None
         #: robot column -> when it failed (assemblers first, then deliverers)
@@ -79,6 +89,26 @@ class TopDown:
             self.failed_at[k if kind == "assembler" else self.na + k] = float(f["at"])
         self._build_figure(dpi)
 
+    def _revealing(self, run: Run, truss) -> RevealedDensity | None:
+        """Construction in order: the density is drawn as revealed at each frame (Fig. 7),
+        from the placements in the trace and the assemblies' starts in events.jsonl."""
+        if run.summary.get("order") != "connected":
+            return None
+        t_a = float(run.info.get("config", {}).get("assembly_time", 0.0))
+        index = {s.key: k for k, s in enumerate(truss.slots)}
+        self.begun = [(float(e["t"]), index[e["slot"]]) for e in run.events()
+                      if e.get("event") == "assembling" and e.get("slot") in index]
+        return RevealedDensity(self.density, BuildRules(truss, "connected"), t_a)
+
+    def _show_revealed(self, tau: float, placed: np.ndarray) -> None:
+        done = frozenset(np.flatnonzero(placed).tolist())
+        starts = {k: t for t, k in self.begun if t <= tau}
+        view = self.reveal.view(tau, done, starts)
+        if view.key != self._shown:
+            self.image.set_data(density_grid(view.density, 120)[2])
+            self.image.set_clim(0.0, self._top)
+            self._shown = view.key
+
     # -- figure --------------------------------------------------------------------------
 
     def _build_figure(self, dpi: float) -> None:
@@ -88,7 +118,8 @@ class TopDown:
         fs = max(5.0, 7.0 * h / 480)
         self.fig.subplots_adjust(left=0.11, right=0.98, top=0.91, bottom=0.24)
         ax = self.ax = self.fig.add_subplot(1, 1, 1)
-        draw_density(ax, self.density, resolution=120)
+        self.image = draw_density(ax, self.density, resolution=120)
+        self._top = float(self.image.get_array().max())  # (one colour scale for every frame)
         site = self.density.site
         ax.set_xlim(site.lower[0], site.upper[0])
         ax.set_ylim(site.lower[1], site.upper[1])
@@ -171,6 +202,8 @@ class TopDown:
                 poly.set_xy(cell if len(cell) >= 3 else np.zeros((3, 2)))
             self._cells_key = key
         placed = s["placed"]
+        if self.reveal is not None:
+            self._show_revealed(tau, placed)
         built_edges = placed[self.n_nodes:]
         self.links.set_colors([BUILT if b else TODO for b in built_edges])
         self.links.set_linewidths([2.0 if b else 0.7 for b in built_edges])

@@ -1,8 +1,6 @@
 """Construction in order in both worlds: every placement joined to the ground when it is
 made, the partition following the revealed density, and a failure survived."""
 
-import json
-
 import numpy as np
 import pytest
 from physics_case import STRUCTURE as PORTAL
@@ -11,7 +9,12 @@ import trussim
 from trussim.controllers.construction import BuildRules, grounded_parts
 from trussim.envs.failures import parse_failure
 from trussim.envs.kinematic import KinematicConfig, KinematicWorld
+from trussim.envs.runfolder import read_events
+from trussim.envs.trace import read_trace
 from trussim.models.truss import load_structure
+from trussim.render.figures import density_grid
+from trussim.render.runs import open_run
+from trussim.render.topdown import TopDown
 
 #: the two masses of a 2 + 2 ordered build, once the first coverage has settled: the issue's
 #: limit (Fig. 8 "almost identical"); measured at most 0.041 (T_a = 5 s, seed 0)
@@ -41,25 +44,47 @@ def _ordered(seed=0, failures=(), spares=0):
 
 
 @pytest.fixture(scope="module")
-def ordered():
-    return _ordered()
+def ordered(tmp_path_factory):
+    """A run folder of the default ordered build (2 + 2, T_a = 5 s, seed 0)."""
+    out = tmp_path_factory.mktemp("ordered") / "run"
+    summary = trussim.build("a-bridge-corner", assemblers=2, deliverers=2, order="connected",
+                            out=out)
+    return load_structure("a-bridge-corner"), summary, out
 
 
 def test_an_ordered_build_grows_from_its_one_grounded_node(ordered):
-    truss, r = ordered
-    assert r.summary["completed"] and r.summary["order"] == "connected"
-    assert _connected_placements(truss, r.events) == []
-    first = next(e for e in r.events if e["event"] == "placed")
+    truss, summary, out = ordered
+    assert summary["completed"] and summary["order"] == "connected"
+    events = read_events(out / "events.jsonl")
+    assert _connected_placements(truss, events) == []
+    first = next(e for e in events if e["event"] == "placed")
     assert first["slot"] == truss.slots[BuildRules(truss).node_slot[truss.grounded[0]]].key
 
 
 def test_the_partition_follows_the_revealed_density(ordered):
-    _, r = ordered
-    t, masses, H = r.trace["t"], r.trace["masses"], r.trace["H"]
-    after = t > r.summary["coverage_time"] + 1e-9
+    _, summary, out = ordered
+    trace = read_trace(out / "trace.npz")
+    t, masses, H = trace["t"], trace["masses"], trace["H"]
+    after = t > summary["coverage_time"] + 1e-9
     spread = np.abs(masses[after, 0] - masses[after, 1]) / masses[after].mean(axis=1)
     assert spread.max() < MASS_SPREAD_LIMIT
     assert H[after].max() < COST_LIMIT
+
+
+def test_the_top_down_picture_shows_the_density_as_revealed(ordered):
+    truss, _, out = ordered
+    view = TopDown(open_run(out))
+    view.draw(0.0)
+    start = np.asarray(view.image.get_array()).copy()
+    view.draw(view.t1)
+    end = np.asarray(view.image.get_array())
+    # at the start only the corner's Gaussian shows; at the end the whole target does
+    full = density_grid(view.density, 120)[2]
+    assert np.allclose(end, full)
+    corner = truss.nodes[truss.grounded[0], :2]
+    xs, ys, _ = density_grid(view.density, 120)
+    far = np.hypot(*np.meshgrid(xs - corner[0], ys - corner[1])) > 2.0
+    assert start[far].max() < 0.05 * full[far].max()
 
 
 def test_the_grounded_placement_rule_alone_keeps_placements_connected_too():
@@ -83,6 +108,5 @@ def test_an_ordered_physics_build_welds_every_part_to_what_stands(tmp_path):
     summary = trussim.build(PORTAL, world="physics", assemblers=2, deliverers=2, seed=0,
                             order="connected", max_time=1500.0, out=tmp_path / "run")
     assert summary["completed"] and summary["order"] == "connected"
-    events = [json.loads(x) for x in
-              (tmp_path / "run" / "events.jsonl").read_text().splitlines()]
+    events = read_events(tmp_path / "run" / "events.jsonl")
     assert _connected_placements(load_structure(PORTAL), events) == []

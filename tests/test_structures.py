@@ -29,7 +29,7 @@ from trussim.models.truss import (
 from trussim.render.structure_plot import draw_structure
 
 BUILTINS = ("a-bridge", "a-bridge-3d", "a-bridge-corner", "m-bridge", "m-bridge-3d")
-PLANAR = ("a-bridge", "a-bridge-corner", "m-bridge")
+PLANAR = ("a-bridge", "m-bridge")
 SOLID = ("a-bridge-3d", "m-bridge-3d")
 
 
