@@ -255,7 +255,9 @@ class AssemblerAgent:
         content = {**self._work, **self._cover_part, "version": self._version,
                    "cover_version": self._cover_version}
         # (what another assembler takes in: what is placed, what is claimed, the partition)
-        peer_key = (content["placed"], content["task"], content["task_since"],
+        # (when an assembly began matters to other assemblers only in construction in order)
+        peer_key = (content["placed"], content["task"],
+                    content["task_since"] if self.reveal is not None else None,
                     self._cover_version)
         if self._peer_key is None or peer_key[0] is not self._peer_key[0] or \
                 peer_key[1:] != self._peer_key[1:]:
