@@ -19,11 +19,14 @@ from trussim.models.robots import ASSEMBLER, DELIVERER, TIMESTEP
 class ControlParams:
     dt: float = 0.02  # s: skills (bases, arms, gates) run at 50 Hz ...
     decide_every: int = 5  # ... and the agents decide every 5th tick (10 Hz)
-    #: s: T_a of construction in order (--order connected): the slots a part opens are
-    #: revealed over this long from the start of its assembly, or at once when it is placed
-    #: if that comes first. The mean duration of a placement (ASSEMBLING to placed) over the
-    #: 240 of the default a-bridge-3d build (median 1.73 s, 10-90 % 0.82-2.96 s).
-    reveal_time: float = 2.0
+    #: s: T_a of construction in order (--order connected): the slots a part opens come in
+    #: over this long from the start of its assembly (the ramp runs its course if the part
+    #: is placed sooner). A placement itself (ASSEMBLING to placed) takes 2.1 s on average
+    #: over the 240 of the default a-bridge-3d build (median 1.73 s, 10-90 % 0.82-2.96 s),
+    #: but a ramp that short outruns the partition early in the build, when what is revealed
+    #: is small (2 + 2, seed 0: the masses 10.2 % apart at worst), so T_a is the kinematic
+    #: world's default assembly time.
+    reveal_time: float = 5.0
 
     @property
     def substeps(self) -> int:
