@@ -30,6 +30,8 @@ N = 2
 def figures(t: np.ndarray, masses: np.ndarray, H: np.ndarray, start: float) -> dict:
     """The band of H and the masses' spread once the first coverage has settled."""
     after = t > start + 1e-9
+    if not after.any():  # (the build ended with its first coverage)
+        return dict.fromkeys(("H_max", "H_mean", "spread_max", "spread_q95"), float("nan"))
     m = masses[after]
     spread = np.abs(m.max(axis=1) - m.min(axis=1)) / m.mean(axis=1)
     return {"H_max": float(H[after].max()), "H_mean": float(H[after].mean()),
@@ -45,7 +47,7 @@ def kinematic(job: tuple[int, bool, float, int, float]) -> dict:
     s = r.summary
     out = figures(r.trace["t"], r.trace["masses"], r.trace["H"], s["coverage_time"])
     out.update(seed=seed, feed_forward=feed_forward, t_a=t_a, n=n, cap=step_fraction,
-               completed=s["completed"],
+               completed=s["completed"], reason=s.get("reason") or "",
                time=s["construction_time"], dev=s["max_demand_deviation"],
                dev_parts=s["max_demand_deviation_parts"],
                dev_counted=s["max_demand_deviation_part_counts"])
@@ -54,10 +56,12 @@ def kinematic(job: tuple[int, bool, float, int, float]) -> dict:
 
 def show(rows: list[dict], label: str) -> None:
     def stat(key: str) -> str:
-        x = np.array([r[key] for r in rows])
-        return f"mean {x.mean():.3g}, worst {x.max():.3g}"
+        x = np.array([r[key] for r in rows if r["completed"]])
+        return f"mean {x.mean():.3g}, worst {x.max():.3g}" if x.size else "n/a"
     done = sum(r["completed"] for r in rows)
-    print(f"{label}: {done}/{len(rows)} completed; construction time "
+    reasons = sorted({r["reason"][:60] for r in rows if not r["completed"]})
+    why = f" ({'; '.join(reasons)})" if reasons else ""
+    print(f"{label}: {done}/{len(rows)} completed{why}; construction time "
           f"{np.mean([r['time'] for r in rows]):.1f} s mean; H max {stat('H_max')}; masses' "
           f"spread max {stat('spread_max')}, 0.95 quantile {stat('spread_q95')}")
 
