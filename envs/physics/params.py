@@ -27,6 +27,8 @@ class ControlParams:
     #: is small (2 + 2, seed 0: the masses 10.2 % apart at worst), so T_a is the kinematic
     #: world's default assembly time.
     reveal_time: float = 5.0
+    #: Eq. 12's feed-forward F_i in construction in order (False: the ablation)
+    feed_forward: bool = True
 
     @property
     def substeps(self) -> int:
@@ -142,7 +144,7 @@ class PhysicsParams:
         for group in (self.control, self.sensing, self.navigation, self.docking,
                       self.handover, self.placement, self.ik):
             for name, value in vars(group).items():
-                if isinstance(value, tuple):  # angles and shifts: any sign
+                if isinstance(value, (tuple, bool)):  # angles and shifts: any sign; switches
                     continue
                 if not (isinstance(value, (int, float)) and value > 0):
                     raise ConfigError(f"physics parameter {type(group).__name__}.{name} must "

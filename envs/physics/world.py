@@ -77,7 +77,8 @@ class PhysicsWorld:
         self.density = target_density(truss, 2)
         # one coverage tick per decision (Eq. 7 is held for a decision period)
         self.coverage = EqualMassCoverage(self.density, config.assemblers, CoverageParams(
-            dt=self.params.control.decide_period))
+            dt=self.params.control.decide_period,
+            feed_forward=self.params.control.feed_forward))
         self.rules = BuildRules(truss, "grounded" if config.order == "auto" else config.order)
         #: construction in order: the robots partition by the revealed density (Sec. IV-B)
         self.reveal = (RevealedDensity(self.density, self.rules, self.params.control.reveal_time)
