@@ -408,3 +408,14 @@ def test_nan_flag_values_never_reach_the_world():
     for flag in ("--comm-range", "--max-time", "--assembly-time"):
         code, out, err = run_cli(*SMALL_BUILD, flag, "nan", "--out", "run", "--json")
         assert code == 2 and flag in err and out == "", flag
+
+
+@pytest.mark.parametrize(("flags", "names"), [
+    (["--dim", "3"], ["--order connected", "dim 2", "dim 3"]),
+    (["--assembly-time", "0"], ["T_a", "--assembly-time > 0"]),
+])
+def test_construction_in_order_refuses_what_it_cannot_reveal(tmp_path, flags, names):
+    code, out, err = run_cli("build", "a-bridge-corner", "--order", "connected", *flags,
+                             "--out", "run", "--json")
+    assert_refused(code, out, err, names)
+    assert listing(tmp_path) == []
