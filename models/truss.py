@@ -233,10 +233,33 @@ class Truss:
             raise error from None
 
     def _normalise_and_check(self) -> None:
+        """Every field in its canonical form, or one error naming what is wrong."""
         set_ = object.__setattr__
         _check_name(self.name, "name")
         set_(self, "connector_weight", _weight(self.connector_weight, "connector weight"))
+        types = self._checked_link_types()
+        set_(self, "link_types", MappingProxyType(types))
+        nodes = _checked_nodes(self.nodes)
+        set_(self, "nodes", _readonly(nodes))
+        edge_types = tuple(self.edge_types)
+        edges = _checked_edges(tuple(self.edges), edge_types, nodes, types)
+        set_(self, "edges", tuple(edges))
+        set_(self, "edge_types", tuple(str(t) for t in edge_types))
+        n_nodes = len(nodes)
+        degree = np.zeros(n_nodes, dtype=np.int64)
+        for u, v in edges:
+            degree[u] += 1
+            degree[v] += 1
+        lonely = np.flatnonzero(degree == 0)
+        if lonely.size:
+            raise _BadError(f"node {lonely[0]} has no edge; every node must hold a link")
+        self.__dict__["degree"] = _readonly(degree)  # prime the cached property
+        _check_spacing(nodes, min(types[t].length for t in edge_types))
+        grounded = _checked_grounded(self.grounded, n_nodes)
+        set_(self, "grounded", tuple(sorted(grounded)))
+        self._check_grounded_reach(grounded)
 
+    def _checked_link_types(self) -> dict[str, LinkType]:
         types: dict[str, LinkType] = {}
         for key, link in dict(self.link_types).items():
             if not isinstance(link, LinkType):
@@ -246,86 +269,12 @@ class Truss:
             types[key] = link
         if not types:
             raise _BadError("link_types is empty; declare at least one link type")
-        set_(self, "link_types", MappingProxyType(types))
+        return types
 
-        try:
-            nodes = np.array(self.nodes, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise _BadError(f"nodes must be numbers ({exc})") from None
-        if nodes.ndim != 2 or nodes.shape[1] != 3 or nodes.shape[0] == 0:
-            raise _BadError(f"nodes must be a non-empty (K, 3) array, got shape {nodes.shape}")
-        bad = np.flatnonzero(~np.isfinite(nodes).all(axis=1))
-        if bad.size:
-            raise _BadError(f"node {bad[0]} has a non-finite coordinate {nodes[bad[0]].tolist()}")
-        far = np.flatnonzero((np.abs(nodes) > COORDINATE_RANGE).any(axis=1))
-        if far.size:
-            raise _BadError(_far_message(int(far[0]), nodes[far[0]].tolist()))
-        set_(self, "nodes", _readonly(nodes))
-        n_nodes = len(nodes)
-
-        edge_types = tuple(self.edge_types)
-        raw_edges = tuple(self.edges)
-        if len(edge_types) != len(raw_edges):
-            raise _BadError(f"{len(raw_edges)} edges but {len(edge_types)} edge types")
-        edges: list[tuple[int, int]] = []
-        seen: dict[tuple[int, int], int] = {}
-        for i, (edge, type_name) in enumerate(zip(raw_edges, edge_types, strict=True)):
-            if len(edge) != 2:
-                raise _BadError(f"edge {i} must be a node pair (u, v), got {edge!r}")
-            u, v = (_index(x, f"edge {i}: node") for x in edge)
-            label = f"edge {i} [{u}, {v}, {type_name!r}]"
-            for end in (u, v):
-                if not 0 <= end < n_nodes:
-                    raise _BadError(
-                        f"{label}: node {end} is out of range (nodes are 0..{n_nodes - 1})"
-                    )
-            if u == v:
-                raise _BadError(f"{label} joins node {u} to itself")
-            if type_name not in types:
-                declared = ", ".join(sorted(types))
-                raise _BadError(f"{label}: unknown link type {type_name!r}; declared: {declared}")
-            pair = (u, v) if u < v else (v, u)
-            if pair in seen:
-                raise _BadError(
-                    f"{label} duplicates edge {seen[pair]} (nodes {pair[0]} and {pair[1]})"
-                )
-            seen[pair] = i
-            length = float(np.linalg.norm(nodes[u] - nodes[v]))
-            if length == 0.0:
-                raise _BadError(f"{label} has zero length: nodes {u} and {v} coincide")
-            link = types[type_name]
-            if not link.fits(length):
-                raise _BadError(
-                    f"{label} is {length:.6g} m long, but {type_name!r} links are "
-                    f"{link.length:.6g} m ± {link.tolerance:.6g} m"
-                )
-            edges.append(pair)
-        set_(self, "edges", tuple(edges))
-        set_(self, "edge_types", tuple(str(t) for t in edge_types))
-
-        degree = np.zeros(n_nodes, dtype=np.int64)
-        for u, v in edges:
-            degree[u] += 1
-            degree[v] += 1
-        lonely = np.flatnonzero(degree == 0)
-        if lonely.size:
-            raise _BadError(f"node {lonely[0]} has no edge; every node must hold a link")
-        self.__dict__["degree"] = _readonly(degree)  # prime the cached property
-
-        _check_spacing(nodes, min(types[t].length for t in edge_types))
-
-        grounded = [_index(g, "grounded node") for g in self.grounded]
-        if not grounded:
-            raise _BadError("grounded is empty; at least one node must be grounded")
-        for g in grounded:
-            if not 0 <= g < n_nodes:
-                raise _BadError(f"grounded node {g} is out of range (nodes are 0..{n_nodes - 1})")
-        if len(set(grounded)) != len(grounded):
-            twice = next(g for g in grounded if grounded.count(g) > 1)
-            raise _BadError(f"grounded node {twice} is listed twice")
-        set_(self, "grounded", tuple(sorted(grounded)))
-
-        reached = np.zeros(n_nodes, dtype=bool)
+    def _check_grounded_reach(self, grounded: list[int]) -> None:
+        """Every node joined to a grounded node through edges."""
+        edges = self.edges
+        reached = np.zeros(len(self.nodes), dtype=bool)
         stack = list(grounded)
         reached[stack] = True
         adjacency = self._adjacency
@@ -805,3 +754,74 @@ def save_structure(truss: Truss, path: str | os.PathLike[str]) -> None:
             f"{path}: unknown suffix {path.suffix!r}; structure files end in .toml or .json"
         )
     write_text_atomic(path, text)
+
+
+def _checked_nodes(raw) -> np.ndarray:
+    try:
+        nodes = np.array(raw, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise _BadError(f"nodes must be numbers ({exc})") from None
+    if nodes.ndim != 2 or nodes.shape[1] != 3 or nodes.shape[0] == 0:
+        raise _BadError(f"nodes must be a non-empty (K, 3) array, got shape {nodes.shape}")
+    bad = np.flatnonzero(~np.isfinite(nodes).all(axis=1))
+    if bad.size:
+        raise _BadError(f"node {bad[0]} has a non-finite coordinate {nodes[bad[0]].tolist()}")
+    far = np.flatnonzero((np.abs(nodes) > COORDINATE_RANGE).any(axis=1))
+    if far.size:
+        raise _BadError(_far_message(int(far[0]), nodes[far[0]].tolist()))
+    return nodes
+
+
+def _checked_edges(raw_edges: tuple, edge_types: tuple, nodes: np.ndarray,
+                   types: dict[str, LinkType]) -> list[tuple[int, int]]:
+    """Edges as sorted node pairs, each checked: its nodes, its type, its length."""
+    n_nodes = len(nodes)
+    if len(edge_types) != len(raw_edges):
+        raise _BadError(f"{len(raw_edges)} edges but {len(edge_types)} edge types")
+    edges: list[tuple[int, int]] = []
+    seen: dict[tuple[int, int], int] = {}
+    for i, (edge, type_name) in enumerate(zip(raw_edges, edge_types, strict=True)):
+        if len(edge) != 2:
+            raise _BadError(f"edge {i} must be a node pair (u, v), got {edge!r}")
+        u, v = (_index(x, f"edge {i}: node") for x in edge)
+        label = f"edge {i} [{u}, {v}, {type_name!r}]"
+        for end in (u, v):
+            if not 0 <= end < n_nodes:
+                raise _BadError(
+                    f"{label}: node {end} is out of range (nodes are 0..{n_nodes - 1})"
+                )
+        if u == v:
+            raise _BadError(f"{label} joins node {u} to itself")
+        if type_name not in types:
+            declared = ", ".join(sorted(types))
+            raise _BadError(f"{label}: unknown link type {type_name!r}; declared: {declared}")
+        pair = (u, v) if u < v else (v, u)
+        if pair in seen:
+            raise _BadError(
+                f"{label} duplicates edge {seen[pair]} (nodes {pair[0]} and {pair[1]})"
+            )
+        seen[pair] = i
+        length = float(np.linalg.norm(nodes[u] - nodes[v]))
+        if length == 0.0:
+            raise _BadError(f"{label} has zero length: nodes {u} and {v} coincide")
+        link = types[type_name]
+        if not link.fits(length):
+            raise _BadError(
+                f"{label} is {length:.6g} m long, but {type_name!r} links are "
+                f"{link.length:.6g} m ± {link.tolerance:.6g} m"
+            )
+        edges.append(pair)
+    return edges
+
+
+def _checked_grounded(raw, n_nodes: int) -> list[int]:
+    grounded = [_index(g, "grounded node") for g in raw]
+    if not grounded:
+        raise _BadError("grounded is empty; at least one node must be grounded")
+    for g in grounded:
+        if not 0 <= g < n_nodes:
+            raise _BadError(f"grounded node {g} is out of range (nodes are 0..{n_nodes - 1})")
+    if len(set(grounded)) != len(grounded):
+        twice = next(g for g in grounded if grounded.count(g) > 1)
+        raise _BadError(f"grounded node {twice} is listed twice")
+    return grounded
