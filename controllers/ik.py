@@ -295,27 +295,7 @@ class ArmIK:
         config.update(qpos)
 
         active: dict[int, IKRequest] = {req.robot: req for req in requests}
-        axis_dir: dict[int, np.ndarray | None] = {}
-        for index, req in active.items():
-            r = self._robots[index]
-            r.frame_task.set_target(mink.SE3.from_translation(req.target_pos))
-            local = np.array([1.0, 0.0, 0.0]) if req.site_axis is None else _unit(req.site_axis)
-            r.axis_task.set_axis(local)
-            site_x = config.data.site(r.names.grasp_site).xmat.reshape(3, 3) @ local
-            if req.link_axis is not None:
-                axis = _unit(req.link_axis)
-                axis = axis if site_x.dot(axis) >= 0 else -axis
-                r.axis_task.set_target(axis)
-                axis_dir[index] = axis
-            else:
-                axis_dir[index] = None
-            approach = req.approach
-            if approach is None:
-                base_xy = qpos[r.qadr[:2]]
-                approach = self.default_approach(req.target_pos, req.link_axis, base_xy)
-            if approach is not None:
-                r.approach_task.set_target(approach)
-            r.approach_task.set_cost(0.0 if approach is None else 0.05)
+        axis_dir = self._set_targets(active, qpos)
 
         iterations = dict.fromkeys(active, 0)
         done: set[int] = set()
@@ -391,6 +371,34 @@ class ArmIK:
                 )
             )
         return solutions
+
+    def _set_targets(self, active: dict[int, IKRequest], qpos: np.ndarray
+                     ) -> dict[int, np.ndarray | None]:
+        """Each robot's frame, axis and approach tasks for its request; the link axis each
+        aims at (signed to the side its grasp site already faces), None for a point."""
+        config = self.configuration
+        axis_dir: dict[int, np.ndarray | None] = {}
+        for index, req in active.items():
+            r = self._robots[index]
+            r.frame_task.set_target(mink.SE3.from_translation(req.target_pos))
+            local = np.array([1.0, 0.0, 0.0]) if req.site_axis is None else _unit(req.site_axis)
+            r.axis_task.set_axis(local)
+            site_x = config.data.site(r.names.grasp_site).xmat.reshape(3, 3) @ local
+            if req.link_axis is not None:
+                axis = _unit(req.link_axis)
+                axis = axis if site_x.dot(axis) >= 0 else -axis
+                r.axis_task.set_target(axis)
+                axis_dir[index] = axis
+            else:
+                axis_dir[index] = None
+            approach = req.approach
+            if approach is None:
+                base_xy = qpos[r.qadr[:2]]
+                approach = self.default_approach(req.target_pos, req.link_axis, base_xy)
+            if approach is not None:
+                r.approach_task.set_target(approach)
+            r.approach_task.set_cost(0.0 if approach is None else 0.05)
+        return axis_dir
 
     def _errors(self, index: int, req: IKRequest, axis: np.ndarray | None) -> tuple[float, float]:
         site = self.configuration.data.site(self._robots[index].names.grasp_site)
