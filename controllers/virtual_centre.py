@@ -202,8 +202,8 @@ class VirtualCentre:
 
         It decides only when what it hears is what it heard the round before: the masses its
         neighbours broadcast then belong to the centres they broadcast (each tick takes three
-        rounds: a move, the new regions' masses, and a quiet round). `view` in the robot's
-        `view`: the revealed density it partitions by, if any."""
+        rounds: a move, the new regions' masses, and a quiet round). The density is the
+        controller's own, or `self.view`, the revealed one, set by the robot beforehand."""
         if unchanged and self._obs is not None:
             obs, inputs = self._obs, self._inputs
         else:

@@ -16,7 +16,7 @@ import multiprocessing
 import numpy as np
 
 from trussim.envs.kinematic import KinematicConfig, KinematicWorld
-from trussim.machine import machine
+from trussim.machine import machine_line
 from trussim.models.truss import load_structure
 
 
@@ -38,9 +38,7 @@ def main() -> None:
     ranges = [float(r) for r in args.ranges.split(",")]
     first, last = (int(x) for x in args.seeds.split("-"))
     seeds = range(first, last + 1)
-    m = machine()
-    print(f"machine: {m['cpu']}, {m['cores']} cores, BLAS "
-          f"{', '.join(b['core_type'] or '?' for b in m['blas'])}")
+    print(machine_line())
     with multiprocessing.get_context("fork").Pool(2) as pool:
         rows = pool.map(build, [(r, s) for r in ranges for s in seeds], chunksize=1)
     print(f"a-bridge 10 + 10, local-max, seeds {first}-{last} (site 10.8 m x 8.8 m, "

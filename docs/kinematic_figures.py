@@ -21,7 +21,7 @@ import argparse
 import numpy as np
 
 import trussim
-from trussim.machine import machine
+from trussim.machine import machine_line
 
 N = 10
 
@@ -50,9 +50,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--seeds", type=int, default=10)
     seeds = range(parser.parse_args().seeds)
-    m = machine()
-    print(f"machine: {m['cpu']}, {m['cores']} cores, BLAS "
-          f"{', '.join(b['core_type'] or '?' for b in m['blas'])}")
+    print(machine_line())
     partitions(seeds)
     m_parts = 156  # the a-bridge's parts
     print(f"Theorem 1 bound (probabilistic): sqrt(2 m/n ln n) = "

@@ -22,7 +22,7 @@ import numpy as np
 from trussim.controllers.coverage import CoverageParams
 from trussim.envs.kinematic import KinematicConfig, KinematicWorld
 from trussim.envs.trace import read_trace
-from trussim.machine import machine
+from trussim.machine import machine_line
 from trussim.models.truss import load_structure
 
 N = 2
@@ -72,9 +72,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--physics", nargs="*", default=[])
     args = ap.parse_args()
-    m = machine()
-    print(f"machine: {m['cpu']}, {m['cores']} cores, BLAS "
-          f"{', '.join(b['core_type'] or '?' for b in m['blas'])}")
+    print(machine_line())
     seeds = range(args.seeds)
     cases = {
         "2 + 2, T_a = 5 s, with F_i": [(s, True, 5.0, N, 0.5) for s in seeds],

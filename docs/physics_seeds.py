@@ -19,7 +19,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from trussim.machine import machine
+from trussim.machine import machine_line
 
 
 def folder_mb(folder: Path) -> float:
@@ -53,9 +53,7 @@ def main() -> None:
     team = tuple(int(x) for x in args.team.split("+"))
     first, last = (int(x) for x in args.seeds.split("-"))
     seeds = range(first, last + 1)
-    m = machine()
-    print(f"machine: {m['cpu']}, {m['cores']} cores, BLAS "
-          f"{', '.join(b['core_type'] or '?' for b in m['blas'])}")
+    print(machine_line())
     print(f"a-bridge-3d, {team[0]} + {team[1]} robots")
     with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(args.workers) as pool:
         root = Path(args.keep) if args.keep else Path(tmp)

@@ -33,3 +33,10 @@ def machine() -> dict:
     return {"cpu": cpu_model(), "cores": os.cpu_count(), "arch": platform.machine(),
             "system": platform.system(), "blas": blas_info(),
             "openblas_coretype_env": os.environ.get("OPENBLAS_CORETYPE")}
+
+
+def machine_line() -> str:
+    """The machine in one line, as the docs scripts print it beside their figures."""
+    m = machine()
+    blas = ", ".join(b["core_type"] or "?" for b in m["blas"])
+    return f"machine: {m['cpu']}, {m['cores']} cores, BLAS {blas}"
