@@ -1,4 +1,5 @@
-"""The assembling robot's state machine: IDLE, WAITING, MOVING_ASSEMBLY, ASSEMBLING.
+"""The assembling robot's state machine: IDLE, WAITING, MOVING_ASSEMBLY, ASSEMBLING, and for
+a reconfiguration MOVING_DISASSEMBLY and DISASSEMBLING (Algorithm 5).
 
 An assembler owns the slots of the structure in its Voronoi region, around a virtual centre
 that its coverage process keeps moving for the whole build (Algorithm 2,
@@ -13,6 +14,12 @@ What it knows placed it remembers: its own placements and every placement it has
 whoever reported it (robots pass on what they know), so that a placement by a robot that has
 since moved away or fallen silent is not forgotten. The slot it is assembling stays its own
 however its region moves, and robots that hear it leave that slot alone.
+
+In a reconfiguration what it knows done is what is placed and what is taken out (a slot is
+worked on once: `BuildRules`). It also tells everyone its demanding mass for disassembly
+(Eq. 18) and how many parts it could hand out now; a deliverer's request in WAITING sends it
+to the removable slot of its region with the most still to come out around it
+(findOptimalEdge), it takes the part out, and hands it to a deliverer that asked for one.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ from trussim.controllers.messages import (
     AssemblerObservation,
     AssemblerState,
     Command,
+    Request,
     reached,
 )
 from trussim.controllers.reveal import RevealedDensity, remember_starts
@@ -106,7 +114,11 @@ class AssemblerAgent:
                                                         for lt in truss.link_types.values())
         weights = coverage.density.weights
         self._type_index = np.array([self.types.index(u) for u in rules.type_of])
-        self._unplaced = np.ones(len(rules.type_of))
+        # (1 while the slot is still to fill, or to empty; a slot is worked on once)
+        self._unplaced = rules.addable.astype(float)
+        self._unremoved = rules.removal.astype(float)
+        self.requests: dict[int, float] = {}  # deliverer: when it asked for a part
+        self.removing = False  # its task is a removal, or the part in its hands came out
         #: the mass a promised part of each type takes off D_i: the type's mean weight
         counts = np.bincount(self._type_index, minlength=len(self.types))
         self.type_weight = np.bincount(self._type_index, weights=weights,
@@ -130,12 +142,41 @@ class AssemblerAgent:
         out = dict.fromkeys(self.types, 0)
         for part_type in self.promised.values():
             out[part_type] += 1
-        if self.held is not None:
+        if self.held is not None and not self.removing:
             out[self.held] += 1
         return out
 
     def unplaced(self) -> list[int]:
+        if self.rules.rebuilding:
+            add = self.rules.addable
+            return [k for k in self.region if add[k] and k not in self.known_placed]
         return [k for k in self.region if k not in self.known_placed]
+
+    def removal_demand(self) -> float:
+        """Delta M^d (Eq. 18): the Gaussian mass inside V_i of the parts still to come out,
+        less the one it is taking out."""
+        cell = self.cover.cell
+        if self.state is AssemblerState.IDLE or cell is None or cell.gaussian_mass is None:
+            return 0.0
+        left = float(cell.gaussian_mass @ self._unremoved)
+        if self.removing and self.task is not None:
+            left -= float(cell.gaussian_mass[self.task])
+        return left
+
+    def _removal_options(self) -> list[int]:
+        """Slots of its region it may take a part out of now (none a robot it hears has
+        claimed)."""
+        mask = self.rules.removable_mask(self._known_frozen)
+        return [k for k in self.region if mask[k]
+                and (k not in self.claimed or k == self.task)]
+
+    def removable(self) -> int:
+        """Parts it could hand a deliverer now, less the requests it holds."""
+        if self.state is AssemblerState.IDLE:
+            return 0
+        offer = 1 if self.removing and self.held is not None else 0
+        can = offer + (0 if self.removing else len(self._removal_options()))
+        return max(0, can - len(self.requests))
 
     def demand(self) -> tuple[float, ...]:
         """D_i per part type, in mass units (a connector weighs its degree, a link its
@@ -195,6 +236,8 @@ class AssemblerAgent:
         it passes on as it is (its listeners then see a set they already hold)."""
         self._known_frozen = shared if shared is not None else frozenset(self.known_placed)
         self._unplaced[list(new)] = 0.0
+        if self.rules.rebuilding:
+            self._unremoved[list(new)] = 0.0
 
     def _update_region(self, heard: tuple[AssemblerBroadcast, ...]) -> None:
         """Its slots: those nearest its centre among the centres it hears, and its task."""
@@ -221,7 +264,8 @@ class AssemblerAgent:
         cover, roster = self.cover, self.roster
         # (the promises by their count of changes, the centre by its count of moves; the
         # demand follows the region's cell once it works)
-        work_key = (self.state, self.held, self.task, self.started, self._promises,
+        work_key = (self.state, self.held, self.removing, self.task, self.started,
+                    self._promises,
                     len(self.known_placed),
                     self.claimed, self.region, self.neighbours,
                     None if self.state is AssemblerState.IDLE else cover.cell)
@@ -283,7 +327,9 @@ class AssemblerAgent:
             placeable=tuple(max(0, raw[u] - reserved[u]) for u in self.types),
             can_accept=tuple(u for u in self.types if waiting and raw[u] > 0),
             neighbours=self.neighbours, placed=self._known_frozen, task=self.task,
-            task_since=self.started, demand_parts=self.demand_parts())
+            task_since=self.started, demand_parts=self.demand_parts(),
+            **(dict(removal_demand=self.removal_demand(), removable=self.removable(),
+                    serving=tuple(sorted(self.requests))) if self.rules.rebuilding else {}))
 
     # -- the state machine ---------------------------------------------------------------
     def choose_slot(self, part_type: str) -> int:
@@ -308,18 +354,28 @@ class AssemblerAgent:
         dropped (its deliverer may have failed with the part)."""
         for msg in obs.inbox:
             self._promises += 1
-            if msg.cancel:
+            if isinstance(msg, Request):
+                if msg.cancel:
+                    self.requests.pop(msg.sender, None)
+                else:
+                    self.requests[msg.sender] = obs.time
+            elif msg.cancel:
                 self.promised.pop(msg.sender, None)
             else:
                 self.promised[msg.sender] = msg.part_type
                 self._promised_at[msg.sender] = obs.time
         if obs.time + TICK_SLACK >= self._promise_deadline:
-            for sender in [j for j in self.promised
-                           if self._promised_at[j] + PROMISE_TIMEOUT <= obs.time + TICK_SLACK]:
+            late = obs.time + TICK_SLACK - PROMISE_TIMEOUT
+            for sender in [j for j in self.promised if self._promised_at[j] <= late]:
                 del self.promised[sender]
                 self._promises += 1
+            for sender in [j for j, at in self.requests.items() if at <= late]:
+                del self.requests[sender]
+                self._promises += 1
         self._promise_deadline = min([self._promised_at[j] + PROMISE_TIMEOUT
-                                      for j in self.promised], default=np.inf)
+                                      for j in self.promised]
+                                     + [at + PROMISE_TIMEOUT for at in self.requests.values()],
+                                     default=np.inf)
 
     def _hear_team(self, obs: AssemblerObservation) -> bool:
         """What the team says; True if its partition has news (centres, masses, flags, the
@@ -365,6 +421,8 @@ class AssemblerAgent:
             self.held = None
             self.task = self.started = None
             self.state = AssemblerState.WAITING
+        if obs.removed_slot is not None or obs.given_to is not None:
+            self._removal_news(obs)
         cover = self.cover
         if self.reveal is not None:
             news |= self._reveal(obs.time)
@@ -377,6 +435,33 @@ class AssemblerAgent:
         if not idle and (news or self._region_key is None or self._region_key[1] != self.task):
             self._update_region(self._partners())
         return self._partners()
+
+    def _removal_news(self, obs: AssemblerObservation) -> None:
+        """Its own hands in a removal: the part came out (it now holds it), or went to a
+        deliverer (back to WAITING)."""
+        if obs.removed_slot is not None:
+            slot = obs.removed_slot
+            self.own_placed.add(slot)
+            self.known_placed.add(slot)
+            self._placed_changed({slot})
+            self.held = self.rules.type_of[slot]
+            self.task = self.started = None
+        if obs.given_to is not None:
+            self._promises += 1
+            self.requests.pop(obs.given_to, None)
+            self.held = None
+            self.removing = False
+            self.state = AssemblerState.WAITING
+
+    def choose_removal(self) -> int | None:
+        """findOptimalEdge (Algorithm 5, line 5): the removable slot of its region with the
+        most still to come out around it (ties: lowest index); None if there is none."""
+        options = self._removal_options()
+        if not options:
+            return None
+        left = [k for k in self.nearby if self._unremoved[k]]
+        scores = slot_demand(self.truss, options, left, self.demand_scale)
+        return options[int(np.argmax(scores))]
 
     def _reveal(self, time: float) -> bool:
         """The revealed density now, from what it knows placed and the assemblies it hears
@@ -412,6 +497,21 @@ class AssemblerAgent:
             return self._heard
         return tuple(sorted(self._heard + self._out_of_range, key=lambda b: b.id))
 
+    def _disassembly(self, obs: AssemblerObservation) -> tuple:
+        """MOVING_DISASSEMBLY and DISASSEMBLING (Algorithm 5, lines 9-19): go to the slot,
+        take its part out, hand it to a deliverer that asked for one (goal, action,
+        target)."""
+        if self.state is AssemblerState.MOVING_DISASSEMBLY:
+            goal = self.work_position(self.task)
+            if not reached(obs, goal):
+                return goal, "approach", self.task
+            self.state = AssemblerState.DISASSEMBLING
+            self.started = obs.time
+        if self.held is None:
+            return None, "remove", self.task
+        # (any deliverer that asked may take it: one that asked first may have failed)
+        return None, "give", tuple(sorted(self.requests, key=lambda j: (self.requests[j], j)))
+
     def step(self, obs: AssemblerObservation) -> Command:
         heard = self._listen(obs)
         if self.state is AssemblerState.IDLE and self.cover.resting:
@@ -431,8 +531,18 @@ class AssemblerAgent:
                 self.task = self.choose_slot(obs.held)
                 self.state = AssemblerState.MOVING_ASSEMBLY
                 self._update_region(heard)  # (its task is its own, wherever V_i goes)
+            elif self.requests and (slot := self.choose_removal()) is not None:
+                # Algorithm 5, lines 4-7: a deliverer asked for a part
+                self.task, self.removing = slot, True
+                self.state = AssemblerState.MOVING_DISASSEMBLY
+                self._update_region(heard)
             else:
+                if self.requests:  # (nothing it may take out now: it says so)
+                    self.requests.clear()
+                    self._promises += 1
                 action = "accept"
+        if self.state in (AssemblerState.MOVING_DISASSEMBLY, AssemblerState.DISASSEMBLING):
+            goal, action, target = self._disassembly(obs)
         if self.state is AssemblerState.MOVING_ASSEMBLY:
             # 'approach': where it is going and for which slot (a world with bodies works out
             # where to stand to reach it; a point robot just goes there)

@@ -39,22 +39,36 @@ def slot_owners(truss: Truss, dim: int, own_id: int, own_centre: np.ndarray,
 BUILD_ORDERS = ("auto", "connected", "grounded", "free")
 
 
-def resolve_order(truss: Truss, order: str) -> str:
-    """The build order a run uses: `order` itself, or what "auto" means for this truss."""
+def resolve_order(truss: Truss, order: str, rebuilding: bool = False) -> str:
+    """The build order a run uses: `order` itself, or what "auto" means for this truss (a
+    reconfiguration, `rebuilding`, changes a standing structure: what is added joins it, so
+    "grounded" there)."""
     if order not in BUILD_ORDERS:
         raise ConfigError(f"unknown build order {order!r}; choose one of "
                           f"{', '.join(BUILD_ORDERS)}")
     if order == "auto":
-        return "free" if truss.planar else "grounded"
+        return "free" if truss.planar and not rebuilding else "grounded"
     return order
 
 
 class BuildRules:
     """The placement rules: a connector goes on a grounded node or on a node that a placed
-    link touches; a link goes on an edge with at least one end connector placed."""
+    link touches; a link goes on an edge with at least one end connector placed.
 
-    def __init__(self, truss: Truss, order: str = "grounded"):
-        self.order = resolve_order(truss, order)
+    What robots know of the build is the set of slots whose work is `done`. In a build from
+    nothing that is what is placed. In a reconfiguration (`start`: the slots standing at the
+    start; `added`: those to fill, the rest of the slots not in `start`; `removed`: those to
+    take out) a slot is worked on once at most (an added slot is placed, a removed one taken
+    out), so what stands is `start ^ done`, and every robot's knowledge is a set that only
+    grows. The removal rules are `removable_mask`'s."""
+
+    def __init__(self, truss: Truss, order: str = "grounded", *,
+                 start: frozenset[int] = frozenset(), removed: frozenset[int] = frozenset()):
+        self.order = resolve_order(truss, order, rebuilding=bool(start))
+        self.start = frozenset(start)
+        self.to_remove = frozenset(removed)
+        if not self.to_remove <= self.start:
+            raise ConfigError("a slot to remove must stand at the start")
         #: construction in order: the density is revealed as the structure grows
         self.reveals = self.order == "connected"
         self.truss = truss
@@ -84,6 +98,30 @@ class BuildRules:
             self._ground[k] = node in self.grounded
             self._links_at[k, self.node_links[node]] = True
         self._masks: dict[frozenset[int], np.ndarray] = {}
+        self._start = np.zeros(n, dtype=bool)
+        self._start[list(self.start)] = True
+        self._removable = np.zeros(n, dtype=bool)  # slots whose part must come out
+        self._removable[list(self.to_remove)] = True
+        self._addable = ~self._start  # slots to fill
+        self.addable = self._addable.copy()
+        self.addable.flags.writeable = False
+        self.removal = self._removable.copy()
+        self.removal.flags.writeable = False
+        self._removals: dict[frozenset[int], np.ndarray] = {}
+
+    @property
+    def rebuilding(self) -> bool:
+        return bool(self.start)
+
+    def standing(self, done: frozenset[int]) -> np.ndarray:
+        """Mask of the slots whose part stands, given the work done."""
+        mask = self._start.copy()
+        mask[list(done)] ^= True
+        return mask
+
+    def work(self) -> frozenset[int]:
+        """Every slot that has to be worked on: the build is over once all are done."""
+        return frozenset(np.flatnonzero(self._addable | self._removable).tolist())
 
     def placeable_mask(self, placed: frozenset[int]) -> np.ndarray:
         """`placeable` for every slot at once (read-only; remembered by the placed set)."""
@@ -92,19 +130,45 @@ class BuildRules:
             return known
         if len(self._masks) > 4096:
             self._masks.clear()
-        done = np.zeros(len(self.type_of), dtype=bool)
-        done[list(placed)] = True
+        done = self.standing(placed)
         if self.order == "free":
             known = ~done
         else:
             link_ok = self._is_link & (done[self._ends[:, 0]] | done[self._ends[:, 1]])
             node_ok = ~self._is_link & (self._ground | (self._links_at & done).any(axis=1))
             known = (link_ok | node_ok) & ~done
+        if self.start:
+            known &= self._addable
         known.flags.writeable = False
         self._masks[placed] = known
         return known
 
+    def removable_mask(self, done: frozenset[int]) -> np.ndarray:
+        """The slots whose part may come out now (read-only; remembered by `done`): a slot
+        to remove that stands, only if every part that stays and reaches the ground through
+        standing parts still does. A connector may come out with links on it that hold at
+        their other ends (each is then a cantilever, as links are while a structure grows):
+        waiting until no link is on it would deadlock a connector that hangs from the
+        structure by its one link, which may not come out first (it holds the connector)."""
+        known = self._removals.get(done)
+        if known is not None:
+            return known
+        if len(self._removals) > 4096:
+            self._removals.clear()
+        standing = self.standing(done)
+        known = self._removable & standing
+        now = frozenset(np.flatnonzero(standing).tolist())
+        reach = grounded_parts(self, now)
+        for k in np.flatnonzero(known).tolist():
+            if not (reach - {k}) <= grounded_parts(self, now - {k}):
+                known[k] = False
+        known.flags.writeable = False
+        self._removals[done] = known
+        return known
+
     def placeable(self, slot: int, placed: set[int] | frozenset[int]) -> bool:
+        if self.start:
+            return bool(self.placeable_mask(frozenset(placed))[slot])
         if slot in placed:
             return False
         if self.order == "free":

@@ -1,4 +1,5 @@
-"""The delivering robot's state machine: IDLE, ToSOURCE, ToTARGET, ToASSEMBLY (Algorithm 1).
+"""The delivering robot's state machine: IDLE, ToSOURCE, ToTARGET, ToASSEMBLY (Algorithm 1),
+and for a reconfiguration ToPICKUP and PICKING (Algorithm 6).
 
 A deliverer fetches at the depot the part type that the assemblers it last heard from can
 place, samples a target t ~ phi_t, and at t asks the region's owner (the assembler whose
@@ -40,8 +41,10 @@ from trussim.controllers.messages import (
     DelivererObservation,
     DelivererState,
     Promise,
+    Request,
     reached,
 )
+from trussim.controllers.rebuild import RebuildPlan
 from trussim.controllers.reveal import RevealedDensity, remember_starts
 from trussim.errors import ConfigError
 from trussim.models.density import Density
@@ -66,9 +69,11 @@ class DelivererAgent:
     def __init__(self, robot_id: int, density: Density, part_types: tuple[str, ...],
                  depot: np.ndarray, policy: str, rng: np.random.Generator,
                  max_retries: int = 3, patience: float = PATIENCE,
-                 depot_patience: float = DEPOT_PATIENCE, reveal: RevealedDensity | None = None):
+                 depot_patience: float = DEPOT_PATIENCE, reveal: RevealedDensity | None = None,
+                 rebuild: RebuildPlan | None = None):
         """`reveal`: construction in order; targets are drawn from the revealed phi_t as
-        this robot knows it (the placements and tasks it has heard of)."""
+        this robot knows it (the placements and tasks it has heard of). `rebuild`: a
+        reconfiguration (`controllers.rebuild`): parts come from the structure too."""
         if policy not in POLICIES:
             raise ConfigError(f"unknown delivery policy {policy!r}; choose one of "
                               f"{', '.join(POLICIES)}")
@@ -101,6 +106,9 @@ class DelivererAgent:
         self._placed: frozenset[int] = frozenset()  # slots it has heard are placed
         self._starts: dict[int, float] = {}  # slot: when its assembly began, as heard
         self._now = 0.0
+        self.rebuild = rebuild
+        self.source: np.ndarray | None = None  # where it looks for a part to take out
+        self._depot_trip = False  # this trip's part comes from the depot
 
     # -- decisions -----------------------------------------------------------------------
     def owner_of(self, q: np.ndarray, heard: dict[int, AssemblerBroadcast]) -> int | None:
@@ -162,24 +170,36 @@ class DelivererAgent:
 
     # -- the state machine ---------------------------------------------------------------
     def _learn(self, obs: DelivererObservation) -> None:
-        """What the revealed density is made of: placements and tasks it hears of."""
+        """What the revealed density is made of: placements and tasks it hears of (in a
+        reconfiguration: the work it hears done)."""
         self._now = obs.time
         for b in obs.heard:
             if not b.placed <= self._placed:
                 self._placed = self._placed | b.placed
+        if self.reveal is None:
+            return
         remember_starts(self._starts, obs.time, self.reveal.reveal_time,
                         {b.task: b.task_since for b in obs.heard
                          if b.task is not None and b.task_since is not None}, self._placed)
 
-    def sample_target(self) -> np.ndarray:
-        """t ~ phi_t (Algorithm 1): the target density, or the revealed one as it knows it."""
+    def sample_target(self, part_type: str | None = None) -> np.ndarray:
+        """t ~ phi_t (Algorithm 1): the target density, or the revealed one as it knows it;
+        in a reconfiguration (phi_t2 - phi_t1)_+ over the slots it does not know filled,
+        those of its part's type once it has one (Algorithm 6, line 17)."""
+        if self.rebuild is not None:
+            mask = self.rebuild.targets(self._placed, part_type)
+            if not mask.any():
+                mask = self.rebuild.targets(self._placed)
+            if not mask.any():  # (nothing left to fill that it knows of: anywhere will do)
+                return self.density.sample(self.rng)
+            return self.rebuild.sample(mask, self.rng)
         if self.reveal is None:
             return self.density.sample(self.rng)
         return self.reveal.view(self._now, self._placed, self._starts).density.sample(self.rng)
 
     def step(self, obs: DelivererObservation) -> Command:
         heard = {b.id: b for b in obs.heard}
-        if self.reveal is not None:
+        if self.reveal is not None or self.rebuild is not None:
             self._learn(obs)
         messages: list[tuple[int, Promise]] = []
         action = None
@@ -208,9 +228,24 @@ class DelivererAgent:
             # the hand-over went through
             self.chosen = None
             self.state = DelivererState.TO_SOURCE
+            self.source, self._depot_trip = None, False
+
+        goal = None
+        if self.rebuild is not None and self.state in (
+                DelivererState.TO_SOURCE, DelivererState.TO_PICKUP, DelivererState.PICKING):
+            goal, action, target = self._from_structure(obs, heard, messages)
+            if goal is not None or self.state is not DelivererState.TO_SOURCE:
+                return Command(goal=goal, action=action, target=target,
+                               messages=tuple(messages))
 
         if self.state is DelivererState.TO_SOURCE and obs.at_depot and reached(obs, self.depot):
             action, target = self._at_depot(obs, heard)
+            if action is None and self.rebuild is not None and not self.done and \
+                    self.state is DelivererState.TO_SOURCE:
+                # (nothing to fetch here: what is left is to take out)
+                goal, action, target = self._from_structure(obs, heard, messages)
+                return Command(goal=goal, action=action, target=target,
+                               messages=tuple(messages))
 
         if self.state is DelivererState.TO_TARGET and reached(obs, self.target):
             self._target_fresh = False
@@ -221,9 +256,8 @@ class DelivererAgent:
                 messages.append((self.chosen, Promise(self.id, obs.carrying)))
                 self.state = DelivererState.TO_ASSEMBLY
             else:
-                self._give_up_or_retry()
+                self._give_up_or_retry(obs.carrying)
 
-        goal = None
         if self.state is DelivererState.TO_ASSEMBLY:
             b = heard.get(self.chosen)
             if b is not None:
@@ -245,7 +279,7 @@ class DelivererAgent:
                                 exclude=self._passed | {self.chosen})
                 self.chosen = nxt
                 if nxt is None:
-                    self._give_up_or_retry()
+                    self._give_up_or_retry(obs.carrying)
                 else:
                     messages.append((nxt, Promise(self.id, obs.carrying)))
                     b = heard[nxt]
@@ -262,6 +296,89 @@ class DelivererAgent:
         elif self.state is DelivererState.TO_TARGET:
             goal = self.target
         return Command(goal=goal, action=action, target=target, messages=tuple(messages))
+
+    def _from_structure(self, obs: DelivererObservation, heard: dict[int, AssemblerBroadcast],
+                        messages: list) -> tuple:
+        """A reconfiguration's trip for a part that comes out of the structure: ToSOURCE to
+        t ~ (phi_t1 - phi_t2)_+, ToPICKUP, PICKING (Algorithm 6, lines 1-20). Returns (goal,
+        action, target); goal None in ToSOURCE: this trip goes to the depot instead (no part
+        left to take out that it knows of, or `max_retries` sources without a giver)."""
+        rb = self.rebuild
+        for _ in range(self.max_retries + 2):
+            if self.state is DelivererState.TO_SOURCE:
+                if obs.carrying is not None or self.returning or self._depot_trip:
+                    return None, None, None
+                if self.source is None:
+                    mask = rb.sources(self._placed)
+                    if not mask.any():
+                        self._depot_trip = True
+                        return None, None, None
+                    self.source = rb.sample(mask, self.rng)
+                if not reached(obs, self.source):
+                    return self.source, None, None
+                self.state = DelivererState.TO_PICKUP
+            if self.state is DelivererState.TO_PICKUP:
+                self.candidates = self.candidates_at(self.source, heard)
+                self.chosen = self._pick_giver(heard)
+                if self.chosen is not None:  # lines 9-13
+                    messages.append((self.chosen, Request(self.id)))
+                    self._watch = None
+                    self.state = DelivererState.PICKING
+                    return obs.position, None, None  # (it hears the answer next round)
+                else:
+                    self.retries += 1
+                    self.source = None
+                    self.state = DelivererState.TO_SOURCE
+                    if self.retries > self.max_retries:
+                        self.retries, self._depot_trip = 0, True
+                    continue
+            if self.state is DelivererState.PICKING:
+                out = self._picking(obs, heard, messages)
+                if out is not None:
+                    return out
+        return obs.position, None, None
+
+    def _pick_giver(self, heard: dict[int, AssemblerBroadcast]) -> int | None:
+        """Algorithm 6, line 9: among the owner of the source and its neighbours, the largest
+        Delta M^a + Delta M^d of those with Delta M^d > 0 that can hand a part out now."""
+        ranked = sorted((j for j in self.candidates if j in heard and j not in self._passed),
+                        key=lambda j: (-heard[j].total_work, j))
+        for j in ranked:
+            b = heard[j]
+            if b.removal_demand > 0 and b.removable > 0 and b.state in (
+                    AssemblerState.WAITING, AssemblerState.DISASSEMBLING):
+                return j
+        return None
+
+    def _picking(self, obs: DelivererObservation, heard: dict[int, AssemblerBroadcast],
+                 messages: list) -> tuple | None:
+        """PICKING: wait for the assembler to take the part out, collect it where it stands,
+        then ToTARGET (or to the depot, a part the new structure has no slot for). None:
+        this assembler will not give it a part; ToPICKUP again."""
+        if obs.carrying is not None:
+            self.chosen, self.retries, self._passed = None, 0, frozenset()
+            if not self.rebuild.targets(self._placed, obs.carrying).any():
+                self.returning, self._depot_trip = True, True
+                self.state = DelivererState.TO_SOURCE
+                return None, None, None
+            self.target = self.sample_target(obs.carrying)
+            self.state = DelivererState.TO_TARGET
+            return self.target, None, None
+        b = heard.get(self.chosen)
+        if b is not None:
+            watch = (self.chosen, b.state)
+            if watch != self._watch:
+                self._watch, self._watch_since = watch, obs.time
+        if b is None or obs.time - self._watch_since > self.patience or (
+                self.id not in b.serving):
+            messages.append((self.chosen, Request(self.id, cancel=True)))
+            self._passed = self._passed | {self.chosen}
+            self.chosen, self._watch = None, None
+            self.state = DelivererState.TO_PICKUP
+            return None
+        if b.state is AssemblerState.DISASSEMBLING:
+            return b.position, "collect", b.id
+        return obs.position, None, None
 
     def _stock_to_ask(self, obs: DelivererObservation) -> tuple[int, ...]:
         """The depot's stock less the types it leaves alone: a type asked for longer than
@@ -286,6 +403,14 @@ class DelivererAgent:
             self.state = DelivererState.TO_TARGET
             return None, None
         self.returning = False
+        if self.rebuild is not None and not self.rebuild.targets(self._placed).any():
+            # a reconfiguration with no slot left to fill that it knows of: done, or back
+            # to the parts still to come out
+            self._depot_trip = False
+            self.done = not self.rebuild.sources(self._placed).any()
+            if self.done:
+                self.state = DelivererState.IDLE
+            return None, None
         # Algorithm 1: t ~ phi_t; fetch what the robots around t can place now (from what it
         # hears here, else from what it heard last)
         if self.target is None or not self._target_fresh:
@@ -302,12 +427,13 @@ class DelivererAgent:
             self._asked = (part_type, obs.time)
         return "pickup", part_type
 
-    def _give_up_or_retry(self) -> None:
+    def _give_up_or_retry(self, part_type: str | None = None) -> None:
         self.retries += 1
         self.chosen = None
         if self.retries > self.max_retries:
             self.returning = True
             self.state = DelivererState.TO_SOURCE
+            self._depot_trip = True
         else:
-            self.target = self.sample_target()
+            self.target = self.sample_target(part_type)
             self.state = DelivererState.TO_TARGET

@@ -70,6 +70,13 @@ class AssemblerBroadcast:
     #: it partitions by is constant)
     cost_rate: float = 0.0
     demand_parts: tuple[int, ...] = ()  # per type: unplaced, unpromised parts of its region
+    #: reconfiguration: Delta M^d (Eq. 18), the mass of its region's parts still to come out
+    #: (those it is taking out, or has in hand, no longer counted)
+    removal_demand: float = 0.0
+    #: reconfiguration: parts it could hand a deliverer now (the part in its hands, if
+    #: nobody has asked for it, or parts it may take out now), less the requests it holds
+    removable: int = 0
+    serving: tuple[int, ...] = ()  # reconfiguration: the deliverers whose requests it holds
     #: counts its changes of everything but `position` (a robot on the move resends the
     #: rest as it was: listeners skip what they have already taken in)
     version: int = 0
@@ -82,6 +89,11 @@ class AssemblerBroadcast:
     @property
     def total_demand(self) -> float:
         return float(sum(self.demand))
+
+    @property
+    def total_work(self) -> float:
+        """Delta M^a + Delta M^d: what Algorithm 6 ranks assemblers by."""
+        return float(sum(self.demand)) + self.removal_demand
 
     def moved_to(self, position: np.ndarray, time: float) -> AssemblerBroadcast:
         """The same broadcast sent from another position (a robot on the move resends it;
@@ -102,6 +114,15 @@ class Promise:
     cancel: bool = False
 
 
+@dataclass(frozen=True)
+class Request:
+    """Deliverer -> assembler: 'hand me a part you take out' (Algorithm 6, line 11), or no
+    longer."""
+
+    sender: int
+    cancel: bool = False
+
+
 class AssemblerObservation(NamedTuple):
     """What an assembling robot senses and hears this round (a named tuple: the worlds make
     one per robot per round)."""
@@ -114,8 +135,10 @@ class AssemblerObservation(NamedTuple):
     held: str | None  # type of the part in its hands, if any
     received_from: int | None  # the deliverer whose hand-over it took since last time
     placed_slot: int | None  # the slot it finished assembling since the last observation
-    inbox: tuple[Promise, ...]
+    inbox: tuple[Promise | Request, ...]
     heard: tuple[AssemblerBroadcast, ...]  # other assemblers within range
+    removed_slot: int | None = None  # the slot it finished taking a part out of
+    given_to: int | None = None  # the deliverer it handed a part to since last time
 
 
 class DelivererObservation(NamedTuple):
@@ -149,13 +172,14 @@ class Command:
 
     goal: where to go (None: stay). action: one of 'approach' (going to work on a slot, or to
     meet an assembler), 'follow' (going after a goal that moves: its virtual centre), 'pickup',
-    'return', 'handover', 'place', 'accept' or None; `target` names the part type, the robot
-    or the slot.
+    'return', 'handover', 'place', 'accept', 'remove' (take the part out of a slot), 'give'
+    (hand the part in its hands to a deliverer), 'collect' (take it from an assembler) or
+    None; `target` names the part type, the robot or the slot.
     """
 
     goal: np.ndarray | None = None
     action: str | None = None
     target: int | str | tuple[str, ...] | None = None
-    messages: tuple[tuple[int, Promise], ...] = ()
+    messages: tuple[tuple[int, Promise | Request], ...] = ()
     broadcast: AssemblerBroadcast | None = None
     notes: dict = field(default_factory=dict)

@@ -36,7 +36,9 @@ from trussim.controllers.messages import (
     DelivererObservation,
     DelivererState,
     Promise,
+    Request,
 )
+from trussim.controllers.rebuild import RebuildPlan
 from trussim.controllers.reveal import RevealedDensity
 from trussim.envs import runner
 from trussim.envs.coverage_run import (
@@ -67,6 +69,7 @@ from trussim.envs.trace import (
 from trussim.envs.world import GO_ON, Progress, Quantity, Step, Team
 from trussim.errors import ConfigError
 from trussim.models.density import Density, same_density, target_density
+from trussim.models.reconfig import Reconfiguration
 from trussim.models.truss import Truss
 
 #: Rounds at one instant before the world declares the robots livelocked.
@@ -95,6 +98,8 @@ class KinematicConfig:
     failures: tuple[Failure, ...] = ()
     fail_random: int = 0  # this many assemblers more fail at random times (envs.failures)
     spares: int = 0  # extra parts of each type in the depot
+    #: reconfiguration: the workload ratio of taking a part out to putting one in (Eq. 16)
+    alpha: float = 1.0
 
     def __post_init__(self) -> None:
         checks = {
@@ -107,6 +112,7 @@ class KinematicConfig:
             "coverage_steps": self.coverage_steps >= 0,
             "max_retries": self.max_retries >= 0,
             "spares": self.spares >= 0,
+            "alpha": np.isfinite(self.alpha) and self.alpha > 0,
         }
         for name, ok in checks.items():
             if not ok:
@@ -183,6 +189,9 @@ class EventKind(StrEnum):
     ASSEMBLING = "assembling"
     PLACED = "placed"
     FAILED = "failed"  # a robot stopped for good (what it held is lost)
+    DISASSEMBLING = "disassembling"  # an assembler begins taking a part out
+    REMOVED = "removed"  # ... and has it in its hands
+    COLLECT = "collect"  # a deliverer takes a part from an assembler
 
 
 class Action(StrEnum):
@@ -195,6 +204,9 @@ class Action(StrEnum):
     PLACE = "place"
     ACCEPT = "accept"
     FOLLOW = "follow"
+    REMOVE = "remove"
+    GIVE = "give"
+    COLLECT = "collect"
 
 
 class Round(Enum):
@@ -217,7 +229,10 @@ class _Assembler:
     started: float = math.inf  # when it began
     received_from: int | None = None  # news: the deliverer whose hand-over it took
     placed_slot: int | None = None  # news: the slot it finished
-    inbox: list[Promise] = field(default_factory=list)
+    inbox: list[Promise | Request] = field(default_factory=list)
+    removing: bool = False  # its task is taking a part out (reconfiguration)
+    removed_slot: int | None = None  # news: the slot it took a part out of
+    given_to: int | None = None  # news: the deliverer it handed a part to
 
 
 @dataclass
@@ -315,14 +330,20 @@ class KinematicWorld:
 
     def __init__(self, truss: Truss, config: KinematicConfig, rng: np.random.Generator,
                  coverage_params: CoverageParams | None = None,
-                 coverage: EqualMassCoverage | None = None):
+                 coverage: EqualMassCoverage | None = None,
+                 rebuild: Reconfiguration | None = None):
         """`coverage`, if given, is another world's coverage brain for the same structure and
         team size, handed on so that builds of a sweep share its memo of regions (a pure
-        speed-up: the same inputs give the same regions)."""
+        speed-up: the same inputs give the same regions). `rebuild`: a reconfiguration of
+        its `source` into its `target` (Sec. IV-C); `truss` is then its union."""
+        if rebuild is not None and truss is not rebuild.union:
+            raise ConfigError("a reconfiguration is built over its union truss")
         self.truss = truss
         self.config = config
         self.rng = rng
-        self.density = target_density(truss, config.dim)
+        self.rebuild = rebuild
+        self.density = (target_density(truss, config.dim) if rebuild is None
+                        else rebuild.difference_density(config.dim, config.alpha))
         params = coverage_params or CoverageParams(max_speed=config.speed)
         if coverage is not None and not (
                 coverage.params == params and coverage.n_robots == config.assemblers
@@ -330,7 +351,13 @@ class KinematicWorld:
             raise ConfigError("a coverage brain handed to a build must be for the same "
                               "structure, dimension, team size and parameters")
         self.coverage = coverage or EqualMassCoverage(self.density, config.assemblers, params)
-        self.rules = BuildRules(truss, config.order)
+        start = rebuild.start if rebuild is not None else frozenset()
+        self.rules = BuildRules(truss, config.order, start=start,
+                                removed=start - rebuild.goal if rebuild else frozenset())
+        if rebuild is not None and self.rules.reveals:
+            raise ConfigError("--order connected (construction in order) is for a build from "
+                              "nothing; a reconfiguration starts from a standing structure: "
+                              "use --order grounded, free or auto")
         #: construction in order: the density the robots partition by is revealed as the
         #: structure grows, at the rate phi_t / T_a (Sec. IV-B)
         self.reveal = (RevealedDensity(self.density, self.rules, config.assembly_time)
@@ -338,7 +365,11 @@ class KinematicWorld:
         self.types = truss.part_types
         self.depot = depot_position(self.density)
         self._depot_bytes = self.depot.tobytes()  # a deliverer is at the depot: these bytes
-        self.ledger = PartLedger(truss, self.types, config.spares)
+        self.ledger = PartLedger(truss, self.types, config.spares, start=start,
+                                 goal=None if rebuild is None else rebuild.goal)
+        #: what a deliverer knows of a reconfiguration's slots
+        self.plan = None if rebuild is None else RebuildPlan(
+            self.density, self.rules.addable, self.rules.removal, self.rules.type_of)
         self._names = tuple([f"assembler{i}" for i in range(config.assemblers)]
                             + [f"deliverer{j}" for j in range(config.deliverers)])
         #: no placement for this long while robots work is a livelock: a hundred trips
@@ -396,7 +427,8 @@ class KinematicWorld:
                                      reveal=self.reveal)
                       for i in range(na)]
         deliverers = [DelivererAgent(j, self.density, self.types, self.depot, cfg.policy,
-                                     seeds[j], cfg.max_retries, reveal=self.reveal)
+                                     seeds[j], cfg.max_retries, reveal=self.reveal,
+                                     rebuild=self.plan)
                       for j in range(nd)]
         bodies = [_Assembler(_Mover(initial[i].copy())) for i in range(na)]
         d_movers = [_Mover(self.depot.copy()) for _ in range(nd)]
@@ -479,6 +511,8 @@ class KinematicWorld:
             float(self.density.weights.mean()), max(rec.count_deviations, default=None))
         summary = shared_summary(facts, reason is None, reason)
         summary["coverage_settled"] = bool(coverage.settled)
+        if self.rebuild is not None:
+            summary["reconfiguration"] = self._rebuild_summary()
         summary.update(failure_summary(s.failures, rec.rows, s.silent, cfg.assemblers,
                                        self.ledger.spares))
         timing = {"wall_s": wall, "coverage_wall_s": first.wall,
@@ -489,13 +523,20 @@ class KinematicWorld:
         return KinematicResult(summary, rec.log.events, trace, timing, coverage,
                                self.density)
 
+    def _rebuild_summary(self) -> dict:
+        """What a reconfiguration did with the parts (`PartLedger.reuse`) and its slots."""
+        rb, ledger = self.rebuild, self.ledger
+        return {"from": rb.source.name, "to": rb.target.name, "alpha": self.config.alpha,
+                "slots": rb.counts(), "work_required": ledger.work_total(),
+                "work_done": ledger.work_done(), **ledger.reuse()}
+
     def progress(self) -> Progress:
         """Parts placed, construction time, pick-ups and returns: the runner's progress line
         and livelock rule."""
         s, ledger = self.state, self.ledger
         log = s.record.log
         t0 = s.first.end if s.first.done else 0.0
-        return Progress(ledger.placed_count(), ledger.total, s.t - t0,
+        return Progress(ledger.work_done(), ledger.work_total(), s.t - t0,
                         log.count(EventKind.PICKUP), log.count(EventKind.RETURN))
 
     def health(self) -> Iterator[Quantity]:
@@ -559,7 +600,7 @@ class KinematicWorld:
             tick = t if (broadcasts[i].covering or s.failing
                          or agent.wake_at() <= t + 1e-9) else None
             sig = (m.position.tobytes(), _bytes(m.goal), body.held, body.received_from,
-                   body.placed_slot, near_ids, tick)
+                   body.placed_slot, body.removed_slot, body.given_to, near_ids, tick)
             if not body.inbox and memo[i] is not None and memo[i][0] == sig:
                 out.append(None)  # same inputs, settled agent: same command
                 continue
@@ -567,9 +608,10 @@ class KinematicWorld:
                 id=i, time=t, position=m.position.copy(),
                 goal=None if m.goal is None else m.goal.copy(), arrived=m.arrived(),
                 held=body.held, received_from=body.received_from,
-                placed_slot=body.placed_slot, inbox=tuple(body.inbox), heard=tuple(near)))
+                placed_slot=body.placed_slot, inbox=tuple(body.inbox), heard=tuple(near),
+                removed_slot=body.removed_slot, given_to=body.given_to))
             body.inbox = []
-            body.received_from = body.placed_slot = None
+            body.received_from = body.placed_slot = body.removed_slot = body.given_to = None
             asked[i] = (sig, agent.state)
         return out
 
@@ -669,7 +711,25 @@ class KinematicWorld:
                 self._event(EventKind.RETURN, robot=f"deliverer{j}", part=part)
             elif action == Action.HANDOVER:
                 changed |= self._hand_over(j, int(c.target), a_cmds)
+            elif action == Action.COLLECT:
+                changed |= self._collect(j, int(c.target), a_cmds)
         return changed
+
+    def _collect(self, j: int, i: int, a_cmds: list[Command]) -> bool:
+        """Deliverer j takes the part assembler i has taken out, if i gives it to j and the
+        two stand in one place (a hand-over reversed)."""
+        s, ledger = self.state, self.ledger
+        ac, body = a_cmds[i], s.bodies[i]
+        if not (ac.action == Action.GIVE and j in (ac.target or ()) and body.held is not None
+                and ledger.carried_part(j) is None
+                and np.array_equal(s.d_movers[j].position, body.mover.position)):
+            return False
+        part = ledger.pass_to(i, j)
+        self._event(EventKind.COLLECT, robot=f"deliverer{j}", source=f"assembler{i}",
+                    part=part, type=body.held)
+        body.held = None
+        body.given_to = j
+        return True
 
     def _hand_over(self, j: int, i: int, a_cmds: list[Command]) -> bool:
         """Deliverer j gives its part to assembler i if i accepts that type, has free hands
@@ -694,13 +754,16 @@ class KinematicWorld:
         s = self.state
         changed = False
         for i, (body, c) in enumerate(zip(s.bodies, a_cmds, strict=True)):
-            if c.action == Action.PLACE and body.task is None:
+            removing = c.action == Action.REMOVE
+            if (c.action == Action.PLACE or removing) and body.task is None:
+                # (taking a part out costs what putting it in does: the paper's alpha = 1)
                 body.task = int(c.target)
+                body.removing = removing
                 body.started = s.t
                 body.busy_until = s.t + self.config.assembly_time
                 changed = True
-                self._event(EventKind.ASSEMBLING, robot=f"assembler{i}",
-                            slot=self.truss.slots[body.task].key)
+                self._event(EventKind.DISASSEMBLING if removing else EventKind.ASSEMBLING,
+                            robot=f"assembler{i}", slot=self.truss.slots[body.task].key)
         return changed
 
     # -- time -------------------------------------------------------------------------------
@@ -753,7 +816,7 @@ class KinematicWorld:
                                                  else s.t + dt)
         for i, body in enumerate(s.bodies):
             if body.busy_until <= s.t + 1e-12:
-                self._place(i, body)
+                (self._take_out if body.removing else self._place)(i, body)
         s.failing = dt == t_silence - s0
         self._record_frame()
         return GO_ON
@@ -862,6 +925,18 @@ class KinematicWorld:
         body.placed_slot = slot
         self._event(EventKind.PLACED, robot=f"assembler{i}", part=part,
                     slot=self.truss.slots[slot].key, type=self.rules.type_of[slot])
+
+    def _take_out(self, i: int, body: _Assembler) -> None:
+        """Assembler i's slot gives up its part, into i's hands."""
+        slot = body.task
+        part = self.ledger.take_out(i, slot)
+        body.busy_until = math.inf
+        body.task = None
+        body.removing = False
+        body.held = self.rules.type_of[slot]
+        body.removed_slot = slot
+        self._event(EventKind.REMOVED, robot=f"assembler{i}", part=part,
+                    slot=self.truss.slots[slot].key, type=body.held)
 
     # -- the record ---------------------------------------------------------------------------
     def _event(self, kind: EventKind, **info) -> None:

@@ -20,9 +20,15 @@ class ConservationError(InternalError):
 class PartLedger:
     """One part per slot of the structure, interchangeable within its type, and `spares`
     more of each type (parts `total` onwards: they make up for parts lost with a failed
-    robot)."""
+    robot).
 
-    def __init__(self, truss: Truss, types: tuple[str, ...], spares: int = 0):
+    A reconfiguration (`start`: the slots standing at the start; `goal`: those standing at
+    the end) begins with the parts of `start` placed in their slots, the others in the depot;
+    parts come out of the structure (`take_out`) into an assembler's hands and pass to a
+    deliverer (`pass_to`)."""
+
+    def __init__(self, truss: Truss, types: tuple[str, ...], spares: int = 0, *,
+                 start: frozenset[int] = frozenset(), goal: frozenset[int] | None = None):
         self.types = types
         self.slot_type = np.array([types.index(s.part_type) for s in truss.slots], dtype=int)
         self.total = int(self.slot_type.size)  # slots to fill
@@ -38,6 +44,20 @@ class PartLedger:
         # worlds ask these at every round, a scan of every part each time was their hot spot
         self._by_holder: dict[int, dict[int, int]] = {CARRIED: {}, HELD: {}}
         self._stock = [int((self.part_type == k).sum()) for k in range(len(types))]
+        self.goal = np.ones(self.total, dtype=bool)
+        if goal is not None:
+            self.goal[:] = False
+            self.goal[list(goal)] = True
+        for slot in sorted(start):  # (part k belongs to slot k: it starts there)
+            self._move(slot, PLACED)
+            self.slot[slot] = slot
+            self.slot_placed[slot] = True
+        #: the slot each part stood in at the start (-1: in the depot)
+        self.origin = self.slot.copy()
+        self.stood = np.zeros(self.total, dtype=bool)  # per slot: it stood at the start
+        self.stood[list(start)] = True
+        self.rebuilding = bool(start)
+        self.taken_out = 0  # parts that came out of the structure so far
 
     def _find(self, status: int, holder: int) -> int | None:
         if status in self._by_holder:
@@ -103,6 +123,38 @@ class PartLedger:
         self.slot_placed[slot] = True
         return part
 
+    def take_out(self, assembler: int, slot: int) -> int:
+        """The part in `slot` comes out into assembler's hands."""
+        if not self.slot_placed[slot]:
+            raise ConservationError(f"slot {slot} holds no part to take out")
+        if self._find(HELD, assembler) is not None:
+            raise ConservationError(f"assembler{assembler} already holds a part")
+        part = int(np.flatnonzero((self.status == PLACED) & (self.slot == slot))[0])
+        self._move(part, HELD, assembler)
+        self.slot[part] = -1
+        self.slot_placed[slot] = False
+        self.taken_out += 1
+        return part
+
+    def pass_to(self, assembler: int, deliverer: int) -> int:
+        """The part in assembler's hands goes onto deliverer (a hand-over reversed)."""
+        part = self._need(HELD, assembler)
+        if self._find(CARRIED, deliverer) is not None:
+            raise ConservationError(f"deliverer{deliverer} already carries a part")
+        self._move(part, CARRIED, deliverer)
+        return part
+
+    def reuse(self) -> dict[str, int]:
+        """Where the parts of a reconfiguration went: kept in place, moved from one slot to
+        another, returned to the depot, taken from the depot (kept + moved + returned is
+        what stood, moved + from the depot what was added; lost parts are counted apart)."""
+        placed, stood = self.status == PLACED, self.origin >= 0
+        same = placed & (self.slot == self.origin)
+        return {"kept": int(same.sum()), "moved": int((placed & stood & ~same).sum()),
+                "returned": int((stood & (self.status == DEPOT)).sum()),
+                "from_depot": int((placed & ~stood).sum()),
+                "taken_out": self.taken_out}
+
     def lose(self, status: int, holder: int) -> int | None:
         """A failed robot takes what it carries or holds with it."""
         part = self._find(status, holder)
@@ -138,14 +190,30 @@ class PartLedger:
         return int((self.status == LOST).sum())
 
     def all_placed(self) -> bool:
-        return bool(self.slot_placed.all())
+        """Every slot of the goal filled, and (a reconfiguration) no other, every part that
+        came out put away (in a slot or the depot)."""
+        if not np.array_equal(self.slot_placed, self.goal):
+            return False
+        return not self.rebuilding or not (self._by_holder[CARRIED] or self._by_holder[HELD])
+
+    def work_total(self) -> int:
+        """Slots to fill, and (a reconfiguration) to empty."""
+        return int((self.goal & ~self.stood).sum() + (~self.goal & self.stood).sum())
+
+    def work_done(self) -> int:
+        filled = self.goal & self.slot_placed & ~self.stood
+        emptied = ~self.goal & ~self.slot_placed & self.stood
+        return int(filled.sum() + emptied.sum())
 
     def shortfall(self) -> str | None:
         """Why the structure can no longer be finished (a type with fewer parts left in the
         depot and on robots than it has empty slots), or None."""
         alive = (self.status == DEPOT) | (self.status == CARRIED) | (self.status == HELD)
         have = np.bincount(self.part_type[alive], minlength=len(self.types))
-        need = np.bincount(self.slot_type[~self.slot_placed], minlength=len(self.types))
+        # (a part that still stands in a slot to empty will come out)
+        alive |= (self.status == PLACED) & ~self.goal[np.maximum(self.slot, 0)]
+        need = np.bincount(self.slot_type[self.goal & ~self.slot_placed],
+                           minlength=len(self.types))
         short = [f"{t} ({need[k]} slots, {have[k]} parts)" for k, t in enumerate(self.types)
                  if have[k] < need[k]]
         if not short:
