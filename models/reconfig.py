@@ -144,7 +144,7 @@ def reconfiguration(source: Truss, target: Truss) -> Reconfiguration:
                               "changes its part type is not supported")
         edges[key] = t
     grounded = sorted(set(source.grounded) | {int(t_to_u[k]) for k in target.grounded})
-    union = Truss(f"{source.name}->{target.name}", np.array(nodes), tuple(edges),
+    union = Truss(f"{source.name}-to-{target.name}"[:100], np.array(nodes), tuple(edges),
                   tuple(edges.values()), types, tuple(grounded), source.connector_weight)
     target_edges = {tuple(sorted((int(t_to_u[u]), int(t_to_u[v])))) for u, v in target.edges}
     target_nodes = set(t_to_u.tolist())

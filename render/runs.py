@@ -19,6 +19,7 @@ from trussim.envs.runfolder import read_events
 from trussim.envs.states import RecordedStates, read_states
 from trussim.envs.trace import read_trace
 from trussim.errors import ConfigError, TrussimError
+from trussim.models.reconfig import Reconfiguration, reconfiguration
 from trussim.models.truss import Truss, parse_structure
 
 SUMMARY, RUN_INFO, TRACE, STATES, SCENE = (
@@ -99,6 +100,20 @@ class Run:
             return parse_structure(data, source=str(self.path / RUN_INFO))
         except TrussimError as exc:
             raise ConfigError(f"{self.path / RUN_INFO}: bad 'structure': {exc}") from None
+
+    @cached_property
+    def reconfiguration(self) -> Reconfiguration | None:
+        """A reconfiguration run's two structures laid over its union (None for a build
+        from nothing)."""
+        data = self.info.get("reconfiguration")
+        if not isinstance(data, dict):
+            return None
+        where = str(self.path / RUN_INFO)
+        try:
+            return reconfiguration(parse_structure(data.get("from"), source=where),
+                                   parse_structure(data.get("to"), source=where))
+        except TrussimError as exc:
+            raise ConfigError(f"{where}: bad 'reconfiguration': {exc}") from None
 
     @property
     def name(self) -> str:

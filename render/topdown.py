@@ -3,7 +3,8 @@
 Each frame (a matplotlib Figure on an Agg canvas, no pyplot state): the density phi_t as a
 heat map, the Voronoi regions of the assemblers' virtual centres (tinted, robot colours of
 :func:`trussim.render.figures.robot_colour`), the structure (placed links and connectors
-dark, the rest as faint dashes), the depot, and the robots: assemblers circles, deliverers
+dark, the rest as faint dashes; in a reconfiguration the parts still to come out in red, the
+density the difference density of Eq. 16), the depot, and the robots: assemblers circles, deliverers
 squares, filled with their state's colour (:mod:`trussim.render.style`); an assembler's
 outline is its region's colour. Everything is projected on x-y (a 3D run's regions are the
 cells of the projected centres, a picture, not the robots' 3D cells).
@@ -35,6 +36,7 @@ from trussim.controllers.messages import (
 from trussim.controllers.reveal import RevealedDensity
 from trussim.errors import ConfigError
 from trussim.models.density import target_density
+from trussim.models.reconfig import SlotKind
 from trussim.render.figures import (
     density_grid,
     draw_density,
@@ -47,6 +49,7 @@ from trussim.render.runs import PLACED, Run, open_run
 from trussim.render.style import FAILED_CODE, legend_entries, state_colour
 
 BUILT, TODO = "#1b1b1b", "#8a8a8a"
+REMOVE = "#c0392b"  # a part still to come out (reconfiguration)
 A_IDLE = ASSEMBLER_CODES[AssemblerState.IDLE]
 D_IDLE = DELIVERER_CODES[DelivererState.IDLE]
 
@@ -76,7 +79,16 @@ class TopDown:
         self.t0 = 0.0 if self.cov_t is not None else float(self.t[0])
         self.t1 = float(self.t[-1])
         self.depot = np.asarray(trace.get("depot", np.zeros(2)), dtype=float)[:2]
-        self.density = target_density(truss, run.dim)
+        rebuild = run.reconfiguration
+        self.density = target_density(truss, run.dim) if rebuild is None else \
+            rebuild.difference_density(run.dim, float(run.info.get("config", {}).get(
+                "alpha", 1.0)))
+        n_slots = len(truss.slots)
+        self.start = np.zeros(n_slots, dtype=bool) if rebuild is None else \
+            rebuild.mask(SlotKind.ADDED) == 0
+        self.to_remove = np.zeros(n_slots, dtype=bool) if rebuild is None else \
+            rebuild.mask(SlotKind.REMOVED)
+        self.work = n_slots if rebuild is None else int((rebuild.mask(SlotKind.KEPT) == 0).sum())
         self.reveal = self._revealing(run, truss)
         self._shown: bytes | None = None  # the revealed density on show
         self.total = len(truss.slots)
@@ -150,6 +162,8 @@ class TopDown:
         handles = [Line2D([], [], color=BUILT, lw=2, label="built"),
                    Line2D([], [], color=TODO, lw=1, ls="--", label="not built"),
                    Line2D([], [], marker="D", ls="", color="#222222", label="depot")]
+        if self.to_remove.any():
+            handles.insert(2, Line2D([], [], color=REMOVE, lw=2, label="to come out"))
         for kind, cols, marker in (("assembler", slice(0, self.na), "o"),
                                    ("deliverer", slice(self.na, None), "s")):
             codes = states[:, cols].ravel()
@@ -173,7 +187,7 @@ class TopDown:
             d = np.tile(self.depot, (self.n_robots - na, 1))
             codes = np.array([A_IDLE] * na + [D_IDLE] * (self.n_robots - na))
             return {"positions": np.vstack([a, d]), "centres": a, "codes": codes,
-                    "placed": np.zeros(self.total, dtype=bool)}
+                    "placed": self.start.copy()}
         i = earlier_index(self.t, tau)
         if "slot_placed" in tr:
             placed = tr["slot_placed"][i].astype(bool)
@@ -204,20 +218,28 @@ class TopDown:
         placed = s["placed"]
         if self.reveal is not None:
             self._show_revealed(tau, placed)
-        built_edges = placed[self.n_nodes:]
-        self.links.set_colors([BUILT if b else TODO for b in built_edges])
+        colour = np.where(placed, np.where(self.to_remove, REMOVE, BUILT),
+                          np.where(self.to_remove, "none", TODO))
+        built_edges, n = placed[self.n_nodes:], self.n_nodes
+        self.links.set_colors(colour[n:].tolist())
         self.links.set_linewidths([2.0 if b else 0.7 for b in built_edges])
         self.links.set_linestyles(["-" if b else (0, (3, 2)) for b in built_edges])
-        hubs = placed[:self.n_nodes]
-        self.hubs.set_facecolors([BUILT if b else "none" for b in hubs])
-        self.hubs.set_edgecolors([BUILT if b else TODO for b in hubs])
+        hubs = placed[:n]
+        self.hubs.set_facecolors([c if b else "none" for c, b in zip(colour[:n], hubs,
+                                                                        strict=True)])
+        self.hubs.set_edgecolors(colour[:n].tolist())
         pos, codes, na = s["positions"], s["codes"], self.na
         self.asm.set_offsets(pos[:na])
         self.asm.set_facecolors([state_colour("assembler", c) for c in codes[:na]])
         self.dlv.set_offsets(pos[na:])
         self.dlv.set_facecolors([state_colour("deliverer", c) for c in codes[na:]])
-        self.title.set_text(f"{self.run.name}   t = {tau:.1f} s   parts placed "
-                            f"{int(placed.sum())}/{self.total}")
+        if self.to_remove.any() or self.start.any():
+            done = int((placed != self.start).sum())
+            self.title.set_text(f"{self.run.name}   t = {tau:.1f} s   parts in or out "
+                                f"{done}/{self.work}")
+        else:
+            self.title.set_text(f"{self.run.name}   t = {tau:.1f} s   parts placed "
+                                f"{int(placed.sum())}/{self.total}")
 
     def prepare(self) -> None:
         """Nothing to open: matplotlib's Agg canvas needs no display."""

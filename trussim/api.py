@@ -33,7 +33,8 @@ from trussim.errors import ConfigError
 from trussim.limits import Limits, make_limits
 from trussim.machine import machine
 from trussim.models.density import target_density
-from trussim.models.truss import Truss, check_truss_limits, load_structure
+from trussim.models.reconfig import Reconfiguration, reconfiguration
+from trussim.models.truss import Truss, check_truss_limits, load_structure, parse_structure
 from trussim.paths import check_output_file
 
 if TYPE_CHECKING:
@@ -111,11 +112,12 @@ def partition(structure: str | os.PathLike | Truss, robots: int, *, seed: int = 
 class BuildPlan:
     """A build with every argument checked: what :func:`run_build` carries out."""
 
-    truss: Truss
+    truss: Truss  # what the world builds over (a reconfiguration: the union of both)
     world: str
     seed: int
     config: KinematicConfig | PhysicsConfig
     out: Path | None
+    rebuild: Reconfiguration | None = None  # `rebuild_from` given: what becomes what
 
 
 def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
@@ -128,11 +130,15 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
                limits: Limits | Mapping[str, int] | None = None,
                physics_params: PhysicsParams | None = None,
                failures: Sequence[str | Failure] = (), fail_random: int = 0,
-               spares: int = 0) -> BuildPlan:
+               spares: int = 0, rebuild_from: str | os.PathLike | Truss | None = None,
+               alpha: float = 1.0) -> BuildPlan:
     """Check every argument of :func:`build` (cheap ones first, the structure, then the
     output folder), so that bad input is refused before any work: nothing is written."""
     limits = make_limits(limits)
     world = str(checks.choice("--world", world, WORLDS))
+    if rebuild_from is not None and world == "physics":
+        raise ConfigError("--from (reconfiguration) is built in the kinematic world only so "
+                          "far: use --world kinematic")
     failing = _failures(world, failures, fail_random, spares)
     given = {"assembly_time": assembly_time, "speed": speed, "dim": dim}
     if world == "physics":
@@ -172,12 +178,46 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
                 "--assembly-time", assembly_time, checks.BOUNDS["--assembly-time"], True),
             speed=1.0 if speed is None else checks.number("--speed", speed,
                                                           checks.BOUNDS["--speed"]),
-            dim=2 if dim is None else int(checks.choice("--dim", dim, (2, 3))))  # type: ignore
+            dim=2 if dim is None else int(checks.choice("--dim", dim, (2, 3))),  # type: ignore
+            alpha=checks.number("--alpha", alpha, 1e6))
     truss = _truss(structure, limits)
+    rebuild = None
+    if rebuild_from is not None:
+        rebuild = reconfiguration(_rebuild_source(rebuild_from, limits), truss)
+        if rebuild.counts()["added"] + rebuild.counts()["removed"] == 0:
+            raise ConfigError(f"--from {rebuild.source.name!r} is already --to "
+                              f"{truss.name!r}: nothing to reconfigure")
+        if config.order == "connected":
+            raise ConfigError("--order connected (construction in order) is for a build from "
+                              "nothing; a reconfiguration starts from a standing structure: "
+                              "choose one of auto, grounded, free")
+        truss = rebuild.union
     if world == "physics" and config.assemblers > len(truss.slots):
         raise ConfigError(f"--assemblers {config.assemblers}: more assemblers than the "
                           f"{len(truss.slots)} parts of {truss.name!r} in the physics world")
-    return BuildPlan(truss, world, seed, config, None if out is None else check_out_dir(out))
+    return BuildPlan(truss, world, seed, config, None if out is None else check_out_dir(out),
+                     rebuild)
+
+
+def _rebuild_source(spec: str | os.PathLike | Truss, limits: Limits) -> Truss:
+    """The structure a reconfiguration starts from: a built-in, a structure file, or a
+    finished run folder (the structure it built)."""
+    if isinstance(spec, Truss) or not Path(spec).is_dir():
+        return _truss(spec, limits)
+    from trussim.render.commands import check_run_input
+    from trussim.render.runs import open_run
+
+    run = open_run(check_run_input(spec, limits))
+    if not run.summary.get("completed"):
+        raise ConfigError(f"--from {spec}: that run did not complete "
+                          f"({run.summary.get('reason', 'no reason given')}); start from a "
+                          "finished run, a built-in or a structure file")
+    data = run.info.get("reconfiguration", {}).get("to") or run.info.get("structure")
+    if not isinstance(data, dict):
+        raise ConfigError(f"--from {spec}: its run.json holds no structure")
+    truss = parse_structure(data, source=f"{spec}/run.json")
+    check_truss_limits(truss, limits)
+    return truss
 
 
 def _failures(world: str, failures: Sequence[str | Failure], fail_random: object,
@@ -202,12 +242,18 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
           limits: Limits | Mapping[str, int] | None = None,
           physics_params: PhysicsParams | None = None,
           failures: Sequence[str | Failure] = (), fail_random: int = 0,
-          spares: int = 0) -> dict:
+          spares: int = 0, rebuild_from: str | os.PathLike | Truss | None = None,
+          alpha: float = 1.0) -> dict:
     """Build a structure and return its summary; with `out`, also write the run folder.
 
     `failures` ("assembler:1@300", ...), `fail_random` (that many assemblers fail at random
     times, :mod:`trussim.envs.failures`) and `spares` (extra parts of each type in the
     depot) work in both worlds.
+
+    `rebuild_from` (a structure, structure file or finished run folder) makes the build a
+    reconfiguration (Sec. IV-C): that structure stands at the start and becomes `structure`,
+    its redundant parts taken out and reused; `alpha` is Eq. 16's workload ratio of taking
+    a part out to putting one in (kinematic world).
 
     `max_time` defaults to 100000 s in the kinematic world and 3600 s in the physics world;
     `assembly_time` (5 s), `speed` (1 m/s) and `dim` (2) are the kinematic world's and are
@@ -220,7 +266,8 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
                       assembly_time=assembly_time, speed=speed, comm_range=comm_range,
                       policy=policy, order=order, dim=dim, seed=seed, max_time=max_time,
                       out=out, limits=limits, physics_params=physics_params,
-                      failures=failures, fail_random=fail_random, spares=spares)
+                      failures=failures, fail_random=fail_random, spares=spares,
+                      rebuild_from=rebuild_from, alpha=alpha)
     return run_build(plan, checks.callback("progress", progress))  # type: ignore[arg-type]
 
 
@@ -235,11 +282,15 @@ def run_build(plan: BuildPlan, progress: Callable[[float], None] | None = None, 
     if plan.world == "physics":
         return _build_physics(truss, config, seed=seed, out=out, progress=progress,
                               report=report, interrupt=interrupt)
-    result = KinematicWorld(truss, config, np.random.default_rng(seed)).run(
-        interrupt=interrupt, progress=report)
+    result = KinematicWorld(truss, config, np.random.default_rng(seed),
+                            rebuild=plan.rebuild).run(interrupt=interrupt, progress=report)
     summary = dict(result.summary, seed=seed)
     if out is not None:
-        _write_run(out, truss, "kinematic", seed, config, summary, result)
+        rb = plan.rebuild
+        extra = None if rb is None else {"reconfiguration": {
+            "from": rb.source.to_dict(), "to": rb.target.to_dict(),
+            "kinds": [k.value for k in rb.kinds]}}
+        _write_run(out, truss, "kinematic", seed, config, summary, result, extra=extra)
     if progress is not None:
         progress(1.0)
     return summary

@@ -18,7 +18,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 from trussim.checks import float_from_text, int_from_text
-from trussim.errors import InternalError, TrussimError
+from trussim.errors import ConfigError, InternalError, TrussimError
 from trussim.limits import limits_help, parse_limit_flags
 
 EXIT_OK, EXIT_INCOMPLETE, EXIT_BAD_INPUT = 0, 1, 2
@@ -88,8 +88,18 @@ def make_parser() -> argparse.ArgumentParser:
     _add_limit(part)
 
     build = sub.add_parser("build", help="build a structure", formatter_class=fmt)
-    build.add_argument("structure", metavar="STRUCTURE", nargs="?", default="a-bridge-3d",
-                       help="built-in name or .toml/.json file")
+    build.add_argument("structure", metavar="STRUCTURE", nargs="?", default=None,
+                       help="built-in name or .toml/.json file (default: a-bridge-3d)")
+    build.add_argument("--from", dest="rebuild_from", metavar="STRUCTURE|RUN_DIR",
+                       default=None,
+                       help="reconfiguration (Sec. IV-C): this structure, or the one a finished "
+                            "run folder built, stands at the start and becomes --to; kinematic "
+                            "world")
+    build.add_argument("--to", metavar="STRUCTURE", default=None,
+                       help="the structure a reconfiguration builds (with --from)")
+    build.add_argument("--alpha", default=1.0,
+                       help="reconfiguration: workload ratio of taking a part out to putting "
+                            "one in (Eq. 16)")
     build.add_argument("--world", choices=("kinematic", "physics"), default="kinematic",
                        help="which world carries the robots")
     build.add_argument("--assemblers", default=4,
@@ -249,7 +259,8 @@ def _build(args, out) -> int:
     from trussim.envs.runner import INTERRUPTED
     from trussim.progress import ProgressLine
 
-    plan = plan_build(args.structure, world=args.world, assemblers=_int(args.assemblers),
+    structure = _structure_to_build(args)
+    plan = plan_build(structure, world=args.world, assemblers=_int(args.assemblers),
                       deliverers=_int(args.deliverers),
                       assembly_time=_float(getattr(args, "assembly_time", None)),
                       speed=_float(getattr(args, "speed", None)),
@@ -258,7 +269,8 @@ def _build(args, out) -> int:
                       order=args.order, dim=getattr(args, "dim", None), seed=_int(args.seed),
                       max_time=_float(args.max_time), out=args.out, limits=_limits(args),
                       failures=args.fail, fail_random=_int(args.fail_random),
-                      spares=_int(args.spares))
+                      spares=_int(args.spares), rebuild_from=args.rebuild_from,
+                      alpha=_float(args.alpha))
     run_dir = args.out if args.out is not None else \
         default_run_dir(plan.truss.name, plan.world, plan.seed)
     plan = replace(plan, out=check_out_dir(run_dir))
@@ -280,11 +292,27 @@ def _build(args, out) -> int:
         out.write(json.dumps(summary, sort_keys=True) + "\n")
     else:
         state = "completed" if summary["completed"] else f"NOT completed ({summary['reason']})"
-        out.write(f"{plan.truss.name}: {state}; {summary['parts_placed']}/"
-                  f"{summary['parts_required']} parts in {summary['construction_time']:.1f} s; "
+        rb = summary.get("reconfiguration")
+        done = (f"{summary['parts_placed']}/{summary['parts_required']} parts" if rb is None
+                else f"{rb['work_done']}/{rb['work_required']} parts in or out (kept "
+                     f"{rb['kept']}, moved {rb['moved']}, returned {rb['returned']}, from the "
+                     f"depot {rb['from_depot']})")
+        out.write(f"{plan.truss.name}: {state}; {done} in {summary['construction_time']:.1f} s; "
                   f"max demand deviation {summary['max_demand_deviation']:.2f}\n"
                   f"run folder: {run_dir}\n")
     return EXIT_OK if summary["completed"] else EXIT_INCOMPLETE
+
+
+def _structure_to_build(args) -> str:
+    """STRUCTURE, or --to with --from (a reconfiguration); one error for a mix-up."""
+    if args.to is not None and args.structure is not None:
+        raise ConfigError(f"give the structure to build once: STRUCTURE {args.structure!r} or "
+                          f"--to {args.to!r} (with --from), not both")
+    if (args.to is None) != (args.rebuild_from is None):
+        given, missing = ("--to", "--from") if args.to is not None else ("--from", "--to")
+        raise ConfigError(f"{given} needs {missing}: a reconfiguration is --from STRUCTURE|"
+                          "RUN_DIR --to STRUCTURE")
+    return args.to or args.structure or "a-bridge-3d"
 
 
 @contextmanager
