@@ -3,7 +3,8 @@
 * ``masses.png``: each assembler's normalised region mass over the whole build (the
   partition is live: Algorithm 2), with the equal share (1 with the masses normalised as in
   Eq. 5: the target of equal-mass coverage) and the end of the first coverage;
-* ``demand.png``: each assembler's demanding mass D_i (Sec. II-B, mass units) over the build,
+* ``demand.png``: each assembler's demanding mass D_i (Sec. II-B, mass units) over the build
+  (a reconfiguration: both, Delta M^a and Delta M^d of Eqs. 17-18),
   like the paper's Fig. 2;
 * ``cost.png``: the coverage cost H of the team over the build (the paper's Fig. 6);
   robot failures are marked on it and on ``masses.png`` (where a failed robot's line ends);
@@ -89,9 +90,20 @@ def _masses(run: Run, trace: dict, path: Path) -> Path:
 def _demand(run: Run, trace: dict, path: Path) -> Path:
     d = np.asarray(trace["demand"], dtype=float)
     t = np.asarray(trace["t"], dtype=float)
-    fig, ax = _figure(f"{run.name}: demanding mass per assembler", "demand D_i [mass units]")
+    removal = np.asarray(trace.get("removal_demand", np.zeros_like(d)), dtype=float)
+    if not removal.any():
+        fig, ax = _figure(f"{run.name}: demanding mass per assembler", "demand D_i [mass units]")
+        for i in range(d.shape[1]):
+            ax.step(t, d[:, i], where="post", color=robot_colour(i), lw=1.2,
+                    label=f"assembler {i}")
+        return _finish(fig, ax, path)
+    # a reconfiguration: Delta M^a solid, Delta M^d dashed (Eqs. 17-18)
+    fig, ax = _figure(f"{run.name}: demanding masses per assembler",
+                      "Delta M^a (solid), Delta M^d (dashed) [mass units]")
     for i in range(d.shape[1]):
         ax.step(t, d[:, i], where="post", color=robot_colour(i), lw=1.2, label=f"assembler {i}")
+        ax.step(t, removal[:, i], where="post", color=robot_colour(i), lw=1.0, ls="--")
+    _failures(run, ax)
     return _finish(fig, ax, path)
 
 
