@@ -112,17 +112,43 @@ class AssemblerAgent:
         #: width of the kernel that scores how much unbuilt structure surrounds a slot
         self.demand_scale = DEMAND_SCALE_PER_LINK * min(lt.length
                                                         for lt in truss.link_types.values())
-        weights = coverage.density.weights
         self._type_index = np.array([self.types.index(u) for u in rules.type_of])
+        self.requests: dict[int, float] = {}  # deliverer: when it asked for a part
+        self.removing = False  # its task is a removal, or the part in its hands came out
+        self._set_work(rules, coverage)
+
+    def _set_work(self, rules: BuildRules, coverage: EqualMassCoverage) -> None:
+        """The rules and the density it works by."""
+        self.rules, self.coverage = rules, coverage
         # (1 while the slot is still to fill, or to empty; a slot is worked on once)
         self._unplaced = rules.addable.astype(float)
         self._unremoved = rules.removal.astype(float)
-        self.requests: dict[int, float] = {}  # deliverer: when it asked for a part
-        self.removing = False  # its task is a removal, or the part in its hands came out
-        #: the mass a promised part of each type takes off D_i: the type's mean weight
-        counts = np.bincount(self._type_index, minlength=len(self.types))
-        self.type_weight = np.bincount(self._type_index, weights=weights,
+        #: the mass a promised part of each type takes off D_i: the mean weight of the
+        #: type's slots to fill
+        add = rules.addable
+        counts = np.bincount(self._type_index[add], minlength=len(self.types))
+        self.type_weight = np.bincount(self._type_index[add],
+                                       weights=coverage.density.weights[add],
                                        minlength=len(self.types)) / np.maximum(counts, 1)
+
+    def retarget(self, rules: BuildRules, coverage: EqualMassCoverage) -> None:
+        """A new target given during the build (Sec. IV-C, "the goal structure might change
+        during construction"): the rules and the density it partitions by are the new
+        reconfiguration's, what it knows done starts again from what stands (which comes
+        with the new target), and its coverage goes on from where its centre is. A part in
+        its hands for a slot the new structure does not have waits for another slot."""
+        self._set_work(rules, coverage)
+        self.cover = VirtualCentre(self.id, coverage, self.centre.copy(), self.roster)
+        self.own_placed, self.known_placed = set(), set()
+        self._known_frozen = frozenset()
+        self._seen = {}
+        self.requests = {}
+        self._heard_ids = self._heard_versions = self._heard_covers = ()
+        self._region_key = self._work_key = self._cover_key = None
+        self._promises += 1
+        if self.task is not None and not rules.addable[self.task]:
+            self.task = self.started = None
+            self.state = AssemblerState.WAITING
 
     @property
     def centre(self) -> np.ndarray:
@@ -453,6 +479,18 @@ class AssemblerAgent:
             self.removing = False
             self.state = AssemblerState.WAITING
 
+    def _place_held(self, heard: tuple[AssemblerBroadcast, ...]) -> None:
+        """A part in its hands with no slot (the target changed under it): the most
+        demanding slot it fits, or, with none in its region, it offers the part to a
+        deliverer as if it had taken it out."""
+        if any(self.rules.type_of[k] == self.held for k in self._options()):
+            self.task = self.choose_slot(self.held)
+            self.state = AssemblerState.MOVING_ASSEMBLY
+            self._update_region(heard)
+        else:
+            self.removing = True
+            self.state = AssemblerState.DISASSEMBLING
+
     def choose_removal(self) -> int | None:
         """findOptimalEdge (Algorithm 5, line 5): the removable slot of its region with the
         most still to come out around it (ties: lowest index); None if there is none."""
@@ -531,6 +569,8 @@ class AssemblerAgent:
                 self.task = self.choose_slot(obs.held)
                 self.state = AssemblerState.MOVING_ASSEMBLY
                 self._update_region(heard)  # (its task is its own, wherever V_i goes)
+            elif self.held is not None and not self.removing:
+                self._place_held(heard)
             elif self.requests and (slot := self.choose_removal()) is not None:
                 # Algorithm 5, lines 4-7: a deliverer asked for a part
                 self.task, self.removing = slot, True

@@ -63,8 +63,12 @@ class BuildRules:
     grows. The removal rules are `removable_mask`'s."""
 
     def __init__(self, truss: Truss, order: str = "grounded", *,
-                 start: frozenset[int] = frozenset(), removed: frozenset[int] = frozenset()):
-        self.order = resolve_order(truss, order, rebuilding=bool(start))
+                 start: frozenset[int] = frozenset(), removed: frozenset[int] = frozenset(),
+                 goal: frozenset[int] | None = None):
+        """`goal`: the slots to stand at the end, if not every slot of `truss` (its union
+        with another structure)."""
+        self.partial = goal is not None
+        self.order = resolve_order(truss, order, rebuilding=bool(start) or self.partial)
         self.start = frozenset(start)
         self.to_remove = frozenset(removed)
         if not self.to_remove <= self.start:
@@ -103,6 +107,8 @@ class BuildRules:
         self._removable = np.zeros(n, dtype=bool)  # slots whose part must come out
         self._removable[list(self.to_remove)] = True
         self._addable = ~self._start  # slots to fill
+        if goal is not None:
+            self._addable[[k for k in range(n) if k not in goal]] = False
         self.addable = self._addable.copy()
         self.addable.flags.writeable = False
         self.removal = self._removable.copy()
@@ -111,7 +117,8 @@ class BuildRules:
 
     @property
     def rebuilding(self) -> bool:
-        return bool(self.start)
+        """Not a build of every slot from nothing: a reconfiguration, or one phase of it."""
+        return bool(self.start) or self.partial
 
     def standing(self, done: frozenset[int]) -> np.ndarray:
         """Mask of the slots whose part stands, given the work done."""
@@ -137,7 +144,7 @@ class BuildRules:
             link_ok = self._is_link & (done[self._ends[:, 0]] | done[self._ends[:, 1]])
             node_ok = ~self._is_link & (self._ground | (self._links_at & done).any(axis=1))
             known = (link_ok | node_ok) & ~done
-        if self.start:
+        if self.start or self.partial:
             known &= self._addable
         known.flags.writeable = False
         self._masks[placed] = known
@@ -167,7 +174,7 @@ class BuildRules:
         return known
 
     def placeable(self, slot: int, placed: set[int] | frozenset[int]) -> bool:
-        if self.start:
+        if self.rebuilding:
             return bool(self.placeable_mask(frozenset(placed))[slot])
         if slot in placed:
             return False

@@ -109,6 +109,19 @@ class DelivererAgent:
         self.rebuild = rebuild
         self.source: np.ndarray | None = None  # where it looks for a part to take out
         self._depot_trip = False  # this trip's part comes from the depot
+        self._redraw = False  # a new target was given: draw the one it is going to again
+
+    def retarget(self, density: Density, plan: RebuildPlan) -> None:
+        """A new target given during the build (`AssemblerAgent.retarget`): it samples by
+        the reconfiguration's densities from now on; what it knows done starts again from
+        what stands, and a target it was taking a part to is drawn again."""
+        self.density, self.rebuild = density, plan
+        self._placed = frozenset()
+        self.source, self._depot_trip = None, False
+        self._redraw = self.state is DelivererState.TO_TARGET
+        if self.done:  # (it had found nothing left to fetch)
+            self.done = False
+            self.state = DelivererState.TO_SOURCE
 
     # -- decisions -----------------------------------------------------------------------
     def owner_of(self, q: np.ndarray, heard: dict[int, AssemblerBroadcast]) -> int | None:
@@ -201,6 +214,9 @@ class DelivererAgent:
         heard = {b.id: b for b in obs.heard}
         if self.reveal is not None or self.rebuild is not None:
             self._learn(obs)
+        if self._redraw and self.state is DelivererState.TO_TARGET:
+            self.target = self.sample_target(obs.carrying)
+        self._redraw = False
         messages: list[tuple[int, Promise]] = []
         action = None
         target = None
@@ -345,8 +361,9 @@ class DelivererAgent:
                         key=lambda j: (-heard[j].total_work, j))
         for j in ranked:
             b = heard[j]
-            if b.removal_demand > 0 and b.removable > 0 and b.state in (
-                    AssemblerState.WAITING, AssemblerState.DISASSEMBLING):
+            # (one in DISASSEMBLING offers the part in its hands)
+            asks = b.removal_demand > 0 and b.state is AssemblerState.WAITING
+            if b.removable > 0 and (asks or b.state is AssemblerState.DISASSEMBLING):
                 return j
         return None
 

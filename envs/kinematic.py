@@ -100,6 +100,8 @@ class KinematicConfig:
     spares: int = 0  # extra parts of each type in the depot
     #: reconfiguration: the workload ratio of taking a part out to putting one in (Eq. 16)
     alpha: float = 1.0
+    #: s from the start of the run: the new target of a build given a `switch` is given then
+    switch_at: float | None = None
 
     def __post_init__(self) -> None:
         checks = {
@@ -113,6 +115,8 @@ class KinematicConfig:
             "max_retries": self.max_retries >= 0,
             "spares": self.spares >= 0,
             "alpha": np.isfinite(self.alpha) and self.alpha > 0,
+            "switch_at": self.switch_at is None or (np.isfinite(self.switch_at)
+                                                    and 0 < self.switch_at <= self.max_time),
         }
         for name, ok in checks.items():
             if not ok:
@@ -192,6 +196,7 @@ class EventKind(StrEnum):
     DISASSEMBLING = "disassembling"  # an assembler begins taking a part out
     REMOVED = "removed"  # ... and has it in its hands
     COLLECT = "collect"  # a deliverer takes a part from an assembler
+    NEW_TARGET = "new_target"  # the robots are given a new structure to build (--switch-at)
 
 
 class Action(StrEnum):
@@ -331,18 +336,25 @@ class KinematicWorld:
     def __init__(self, truss: Truss, config: KinematicConfig, rng: np.random.Generator,
                  coverage_params: CoverageParams | None = None,
                  coverage: EqualMassCoverage | None = None,
-                 rebuild: Reconfiguration | None = None):
+                 rebuild: Reconfiguration | None = None, switch: Reconfiguration | None = None):
         """`coverage`, if given, is another world's coverage brain for the same structure and
         team size, handed on so that builds of a sweep share its memo of regions (a pure
         speed-up: the same inputs give the same regions). `rebuild`: a reconfiguration of
-        its `source` into its `target` (Sec. IV-C); `truss` is then its union."""
-        if rebuild is not None and truss is not rebuild.union:
+        its `source` into its `target` (Sec. IV-C); `truss` is then its union. `switch`: the
+        build is of its `source` from nothing, until `config.switch_at`, when its `target`
+        is given and what stands by then is reconfigured into it."""
+        if (rebuild or switch) is not None and truss is not (rebuild or switch).union:
             raise ConfigError("a reconfiguration is built over its union truss")
+        if (switch is None) != (config.switch_at is None) or (switch and rebuild):
+            raise ConfigError("a new target during the build needs both switch and "
+                              "switch_at (and no rebuild: it starts from nothing)")
         self.truss = truss
         self.config = config
         self.rng = rng
         self.rebuild = rebuild
-        self.density = (target_density(truss, config.dim) if rebuild is None
+        self.switch = switch  # (None once given)
+        self.density = (target_density(truss, config.dim) if (rebuild or switch) is None
+                        else switch.source_density(config.dim) if switch is not None
                         else rebuild.difference_density(config.dim, config.alpha))
         params = coverage_params or CoverageParams(max_speed=config.speed)
         if coverage is not None and not (
@@ -352,7 +364,8 @@ class KinematicWorld:
                               "structure, dimension, team size and parameters")
         self.coverage = coverage or EqualMassCoverage(self.density, config.assemblers, params)
         start = rebuild.start if rebuild is not None else frozenset()
-        self.rules = BuildRules(truss, config.order, start=start,
+        goal = switch.source_slots if switch is not None else None
+        self.rules = BuildRules(truss, config.order, start=start, goal=goal,
                                 removed=start - rebuild.goal if rebuild else frozenset())
         if rebuild is not None and self.rules.reveals:
             raise ConfigError("--order connected (construction in order) is for a build from "
@@ -366,7 +379,7 @@ class KinematicWorld:
         self.depot = depot_position(self.density)
         self._depot_bytes = self.depot.tobytes()  # a deliverer is at the depot: these bytes
         self.ledger = PartLedger(truss, self.types, config.spares, start=start,
-                                 goal=None if rebuild is None else rebuild.goal)
+                                 goal=goal if rebuild is None else rebuild.goal)
         #: what a deliverer knows of a reconfiguration's slots
         self.plan = None if rebuild is None else RebuildPlan(
             self.density, self.rules.addable, self.rules.removal, self.rules.type_of)
@@ -527,6 +540,8 @@ class KinematicWorld:
         """What a reconfiguration did with the parts (`PartLedger.reuse`) and its slots."""
         rb, ledger = self.rebuild, self.ledger
         return {"from": rb.source.name, "to": rb.target.name, "alpha": self.config.alpha,
+                **({} if self.config.switch_at is None else {
+                    "switch_at": self.config.switch_at, "standing_at_switch": len(rb.start)}),
                 "slots": rb.counts(), "work_required": ledger.work_total(),
                 "work_done": ledger.work_done(), **ledger.reuse()}
 
@@ -688,7 +703,7 @@ class KinematicWorld:
         changed |= self._start_assemblies(a_cmds)
         changed |= s.before != [a.state for a in s.everybody]
         changed |= s.news
-        if self.ledger.all_placed():
+        if self.ledger.all_placed() and self.switch is None:
             return Round.COMPLETE
         return Round.CHANGED if changed else Round.SETTLED
 
@@ -781,6 +796,8 @@ class KinematicWorld:
         if s.failing:  # the round before the failure has been heard: it takes effect
             s.failing = False
             self._silence_due()
+            if self.switch is not None and self.config.switch_at <= s.t + 1e-12:
+                self._give_new_target()
             self._record_frame()
             if len(s.quiet) == len(s.assemblers):
                 return Step(True, f"every assembler failed (the last at t = {s.t:.1f} s): "
@@ -796,7 +813,9 @@ class KinematicWorld:
         dt_done = min(b.busy_until for b in s.bodies) - s.t
         t_tick, t_silence = self._next_tick(), min(
             [at for i, at in s.silent.items() if i not in s.quiet]
-            + [at for j, at in s.d_silent.items() if j not in s.d_quiet], default=np.inf)
+            + [at for j, at in s.d_silent.items() if j not in s.d_quiet]
+            # (a new target is given at its time, after a round in which all hear all)
+            + ([cfg.switch_at] if self.switch is not None else []), default=np.inf)
         t_tick = min(t_tick, min([a.wake_at() for i, a in enumerate(s.assemblers)
                                   if i not in s.quiet], default=np.inf))
         dt = min(dt_move, dt_done, t_tick - s.t, t_silence - s.t)
@@ -925,6 +944,39 @@ class KinematicWorld:
         body.placed_slot = slot
         self._event(EventKind.PLACED, robot=f"assembler{i}", part=part,
                     slot=self.truss.slots[slot].key, type=self.rules.type_of[slot])
+
+    def _give_new_target(self) -> None:
+        """The new target (`switch`), given to every robot with what stands now: the build
+        goes on as the reconfiguration of what stands into it. An assembly under way for a
+        slot the new structure does not have stops (the part stays in hand)."""
+        s, cfg = self.state, self.config
+        standing = frozenset(np.flatnonzero(self.ledger.slot_placed).tolist())
+        rb = self.switch.at(standing)
+        self.switch, self.rebuild = None, rb
+        self.density = rb.difference_density(cfg.dim, cfg.alpha)
+        self.coverage = EqualMassCoverage(self.density, cfg.assemblers, self.coverage.params)
+        self.rules = BuildRules(self.truss, cfg.order, start=standing,
+                                removed=standing - rb.goal, goal=rb.goal)
+        self.ledger.retarget(rb.goal)
+        self.plan = RebuildPlan(self.density, self.rules.addable, self.rules.removal,
+                                self.rules.type_of)
+        stopped = []
+        for body in s.bodies:
+            if body.task is not None and not self.rules.addable[body.task]:
+                stopped.append(self.truss.slots[body.task].key)
+                body.task, body.busy_until = None, math.inf
+        for i, agent in enumerate(s.assemblers):
+            if i not in s.quiet:
+                agent.retarget(self.rules, self.coverage)
+                s.broadcasts[i] = agent.broadcast(s.bodies[i].mover.position, s.t)
+        for j, agent in enumerate(s.deliverers):
+            if j not in s.d_quiet:
+                agent.retarget(self.density, self.plan)
+        s.a_team.memo = [None] * len(s.assemblers)
+        s.d_team.memo = [None] * len(s.deliverers)
+        s.moved = True
+        self._event(EventKind.NEW_TARGET, target=rb.target.name, standing=len(standing),
+                    stopped=stopped)
 
     def _take_out(self, i: int, body: _Assembler) -> None:
         """Assembler i's slot gives up its part, into i's hands."""

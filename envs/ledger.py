@@ -123,6 +123,16 @@ class PartLedger:
         self.slot_placed[slot] = True
         return part
 
+    def retarget(self, goal: frozenset[int]) -> None:
+        """A new target during the build: from now on the structure is to become `goal`,
+        and what stands now is where a reconfiguration's parts come from."""
+        self.goal[:] = False
+        self.goal[list(goal)] = True
+        self.origin = self.slot.copy()
+        self.stood = self.slot_placed.copy()
+        self.rebuilding = True
+        self.taken_out = 0
+
     def take_out(self, assembler: int, slot: int) -> int:
         """The part in `slot` comes out into assembler's hands."""
         if not self.slot_placed[slot]:

@@ -2,10 +2,12 @@
 
 The two structures are matched slot by slot on the ground (a node by its position, a link by
 its two end nodes), and both are laid over one *union* truss whose slots are those of either.
-Each union slot is then one of three kinds: kept (in both: never touched), removed (only in
-the structure that stands: its part is taken out) or added (only in the new one). A hub both
+Each union slot is then one of four kinds: kept (it stands and the new structure has it: never
+touched), removed (it stands and the new structure has no such slot: its part is taken out),
+added (the new structure's, not standing) or unused (neither standing nor wanted). A hub both
 structures share is kept even where its degree, hence its weight in phi_t, differs: it is no
-work.
+work. What stands is the whole old structure (`--from`), or, when the target changes during a
+build (`--switch-at`), what has been placed by then (`Reconfiguration.at`).
 
 The density the robots partition by is Eq. 16 per slot,
 `phi = sum_k (w2_k - w1_k)_+ N_k + alpha sum_k (w1_k - w2_k)_+ N_k` with the kept slots'
@@ -15,7 +17,7 @@ by slot it is), plus a floor of its own, the target's 2 % of the Gaussians' mean
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 
 import numpy as np
@@ -42,12 +44,13 @@ class SlotKind(Enum):
     KEPT = "kept"
     REMOVED = "removed"
     ADDED = "added"
+    UNUSED = "unused"  # a slot of the old structure never built, not in the new one
 
 
 @dataclass(frozen=True, eq=False)
 class Reconfiguration:
-    """`source` (standing) becomes `target` over `union`; per union slot its kind, and its
-    weight in each structure's phi_t (0 where the structure has no such slot)."""
+    """What stands of `source` becomes `target` over `union`; per union slot its kind, and
+    its weight in each structure's phi_t (0 where the structure has no such slot)."""
 
     source: Truss
     target: Truss
@@ -61,27 +64,53 @@ class Reconfiguration:
 
     @property
     def start(self) -> frozenset[int]:
-        """The union slots that stand at the start: the source structure's."""
-        return frozenset(k for k, s in enumerate(self.kinds) if s is not SlotKind.ADDED)
+        """The union slots that stand at the start."""
+        return frozenset(k for k, s in enumerate(self.kinds)
+                         if s in (SlotKind.KEPT, SlotKind.REMOVED))
 
     @property
     def goal(self) -> frozenset[int]:
         """The union slots that stand at the end: the target structure's."""
-        return frozenset(k for k, s in enumerate(self.kinds) if s is not SlotKind.REMOVED)
+        return frozenset(k for k, s in enumerate(self.kinds)
+                         if s in (SlotKind.KEPT, SlotKind.ADDED))
+
+    @property
+    def source_slots(self) -> frozenset[int]:
+        """The union slots of the old structure (standing or not)."""
+        return frozenset(np.flatnonzero(self.source_weight > 0).tolist())
 
     def counts(self) -> dict[str, int]:
-        return {kind.value: sum(k is kind for k in self.kinds) for kind in SlotKind}
+        return {kind.value: sum(k is kind for k in self.kinds) for kind in SlotKind
+                if kind is not SlotKind.UNUSED or SlotKind.UNUSED in self.kinds}
+
+    def at(self, standing: frozenset[int]) -> Reconfiguration:
+        """The same two structures with only `standing` built (the target given during a
+        build: the robots carry on from what stands)."""
+        return replace(self, kinds=_kinds(len(self.kinds), frozenset(standing),
+                                          self.goal_slots))
+
+    @property
+    def goal_slots(self) -> frozenset[int]:
+        return frozenset(np.flatnonzero(self.target_weight > 0).tolist())
+
+    def source_density(self, dim: int = 2) -> Density:
+        """The old structure's phi_t (Eq. 1) over the union's slots and site: what a build
+        that will be given a new target partitions by until then."""
+        return self._density(dim, self.source_weight)
 
     def difference_density(self, dim: int = 2, alpha: float = 1.0) -> Density:
         """Eq. 16 slot by slot over the union's site (see the module docstring)."""
         if not (np.isfinite(alpha) and alpha > 0):
             raise ConfigError(f"--alpha must be a positive workload ratio, got {alpha!r}")
-        union = self.union
-        centres, _ = density_sources(union, dim)
         added = self.mask(SlotKind.ADDED)
         removed = self.mask(SlotKind.REMOVED)
         weights = np.where(added, self.target_weight, 0.0) + alpha * np.where(
             removed, self.source_weight, 0.0)
+        return self._density(dim, weights)
+
+    def _density(self, dim: int, weights: np.ndarray) -> Density:
+        union = self.union
+        centres, _ = density_sources(union, dim)
         lengths = [lt.length for lt in union.link_types.values()]
         site = site_for(union.nodes[:, :dim], MARGIN_PER_LINK * max(lengths))
         floor = FLOOR_FRACTION * weights.sum() / site.volume
@@ -135,7 +164,6 @@ def reconfiguration(source: Truss, target: Truss) -> Reconfiguration:
             t_to_u[k] = len(nodes)
             nodes.append(target.nodes[k])
     edges = {tuple(sorted(e)): t for e, t in zip(source.edges, source.edge_types, strict=True)}
-    source_edges = set(edges)
     for (u, v), t in zip(target.edges, target.edge_types, strict=True):
         key = tuple(sorted((int(t_to_u[u]), int(t_to_u[v]))))
         if key in edges and edges[key] != t:
@@ -146,21 +174,17 @@ def reconfiguration(source: Truss, target: Truss) -> Reconfiguration:
     grounded = sorted(set(source.grounded) | {int(t_to_u[k]) for k in target.grounded})
     union = Truss(f"{source.name}-to-{target.name}"[:100], np.array(nodes), tuple(edges),
                   tuple(edges.values()), types, tuple(grounded), source.connector_weight)
-    target_edges = {tuple(sorted((int(t_to_u[u]), int(t_to_u[v])))) for u, v in target.edges}
-    target_nodes = set(t_to_u.tolist())
-    kinds = []
-    for slot in union.slots:
-        if slot.is_node:
-            here_a = slot.nodes[0] < len(source.nodes)
-            here_b = slot.nodes[0] in target_nodes
-        else:
-            here_a = tuple(sorted(slot.nodes)) in source_edges
-            here_b = tuple(sorted(slot.nodes)) in target_edges
-        kinds.append(SlotKind.KEPT if here_a and here_b else
-                     SlotKind.REMOVED if here_a else SlotKind.ADDED)
-    return Reconfiguration(source, target, union, tuple(kinds),
-                           _weights_on(union, source, np.arange(len(source.nodes))),
-                           _weights_on(union, target, t_to_u))
+    source_weight = _weights_on(union, source, np.arange(len(source.nodes)))
+    target_weight = _weights_on(union, target, t_to_u)
+    kinds = _kinds(len(union.slots), frozenset(np.flatnonzero(source_weight > 0).tolist()),
+                   frozenset(np.flatnonzero(target_weight > 0).tolist()))
+    return Reconfiguration(source, target, union, kinds, source_weight, target_weight)
+
+
+def _kinds(n: int, standing: frozenset[int], goal: frozenset[int]) -> tuple[SlotKind, ...]:
+    return tuple(SlotKind.KEPT if k in standing and k in goal else
+                 SlotKind.REMOVED if k in standing else
+                 SlotKind.ADDED if k in goal else SlotKind.UNUSED for k in range(n))
 
 
 def _weights_on(union: Truss, truss: Truss, to_union: np.ndarray) -> np.ndarray:

@@ -79,16 +79,9 @@ class TopDown:
         self.t0 = 0.0 if self.cov_t is not None else float(self.t[0])
         self.t1 = float(self.t[-1])
         self.depot = np.asarray(trace.get("depot", np.zeros(2)), dtype=float)[:2]
-        rebuild = run.reconfiguration
-        self.density = target_density(truss, run.dim) if rebuild is None else \
-            rebuild.difference_density(run.dim, float(run.info.get("config", {}).get(
-                "alpha", 1.0)))
-        n_slots = len(truss.slots)
-        self.start = np.zeros(n_slots, dtype=bool) if rebuild is None else \
-            rebuild.mask(SlotKind.ADDED) == 0
-        self.to_remove = np.zeros(n_slots, dtype=bool) if rebuild is None else \
-            rebuild.mask(SlotKind.REMOVED)
-        self.work = n_slots if rebuild is None else int((rebuild.mask(SlotKind.KEPT) == 0).sum())
+        self.phases = self._phases(run, truss)
+        self.density, self.start, self.to_remove, self.work, self.wanted = self.phases[0][1:]
+        self._phase = 0
         self.reveal = self._revealing(run, truss)
         self._shown: bytes | None = None  # the revealed density on show
         self.total = len(truss.slots)
@@ -100,6 +93,45 @@ class TopDown:
             k = int(f["robot"][len(kind):])
             self.failed_at[k if kind == "assembler" else self.na + k] = float(f["at"])
         self._build_figure(dpi)
+
+    def _phases(self, run: Run, truss) -> list[tuple]:
+        """(from when, density, standing at the start, to come out, slots to work on, slots
+        of the structure being built): one
+        phase, or in a run given a new target during the build (--switch-at) the build of the
+        first structure, then the reconfiguration of what stood at the switch."""
+        n = len(truss.slots)
+        rebuild = run.reconfiguration
+        if rebuild is None:
+            return [(-np.inf, target_density(truss, run.dim), np.zeros(n, bool),
+                     np.zeros(n, bool), n, np.ones(n, bool))]
+        config = run.info.get("config", {})
+        alpha = float(config.get("alpha", 1.0))
+        switch_at = run.info.get("reconfiguration", {}).get("switch_at")
+        phases = []
+        if switch_at is not None:
+            source = np.zeros(n, bool)
+            source[list(rebuild.source_slots)] = True
+            phases.append((-np.inf, rebuild.source_density(run.dim), np.zeros(n, bool),
+                           np.zeros(n, bool), len(rebuild.source_slots), source))
+            row = earlier_index(self.t, float(switch_at))
+            rebuild = rebuild.at(frozenset(np.flatnonzero(self.tr["slot_placed"][row])
+                                           .tolist()))
+        kept = rebuild.mask(SlotKind.KEPT)
+        phases.append((-np.inf if switch_at is None else float(switch_at),
+                       rebuild.difference_density(run.dim, alpha), rebuild.mask(SlotKind.ADDED)
+                       == 0, rebuild.mask(SlotKind.REMOVED), int((~kept).sum()),
+                       kept | rebuild.mask(SlotKind.ADDED)))
+        return phases
+
+    def _enter_phase(self, tau: float) -> None:
+        k = max(i for i, p in enumerate(self.phases) if p[0] <= tau)
+        if k != self._phase:
+            self._phase = k
+            self.density, self.start, self.to_remove, self.work, self.wanted = \
+                self.phases[k][1:]
+            grid = density_grid(self.density, 120)[2]
+            self.image.set_data(grid)
+            self.image.set_clim(0.0, float(grid.max()))
 
     def _revealing(self, run: Run, truss) -> RevealedDensity | None:
         """Construction in order: the density is drawn as revealed at each frame (Fig. 7),
@@ -162,7 +194,7 @@ class TopDown:
         handles = [Line2D([], [], color=BUILT, lw=2, label="built"),
                    Line2D([], [], color=TODO, lw=1, ls="--", label="not built"),
                    Line2D([], [], marker="D", ls="", color="#222222", label="depot")]
-        if self.to_remove.any():
+        if any(p[3].any() for p in self.phases):
             handles.insert(2, Line2D([], [], color=REMOVE, lw=2, label="to come out"))
         for kind, cols, marker in (("assembler", slice(0, self.na), "o"),
                                    ("deliverer", slice(self.na, None), "s")):
@@ -218,8 +250,10 @@ class TopDown:
         placed = s["placed"]
         if self.reveal is not None:
             self._show_revealed(tau, placed)
+        if len(self.phases) > 1:
+            self._enter_phase(tau)
         colour = np.where(placed, np.where(self.to_remove, REMOVE, BUILT),
-                          np.where(self.to_remove, "none", TODO))
+                          np.where(self.wanted, TODO, "none"))
         built_edges, n = placed[self.n_nodes:], self.n_nodes
         self.links.set_colors(colour[n:].tolist())
         self.links.set_linewidths([2.0 if b else 0.7 for b in built_edges])
@@ -233,7 +267,7 @@ class TopDown:
         self.asm.set_facecolors([state_colour("assembler", c) for c in codes[:na]])
         self.dlv.set_offsets(pos[na:])
         self.dlv.set_facecolors([state_colour("deliverer", c) for c in codes[na:]])
-        if self.to_remove.any() or self.start.any():
+        if len(self.phases) > 1 or self.start.any():
             done = int((placed != self.start).sum())
             self.title.set_text(f"{self.run.name}   t = {tau:.1f} s   parts in or out "
                                 f"{done}/{self.work}")

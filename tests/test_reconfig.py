@@ -350,3 +350,44 @@ def test_deliverer_passes_over_assemblers_with_nothing_to_give(a_to_m):
         assert d._depot_trip == (k == 3)
         goal = c.goal
     assert np.array_equal(c.goal, d.depot)  # after max_retries sources: the depot
+
+
+def test_a_target_given_during_the_build_is_reached_from_what_stands(tmp_path):
+    """--switch-at: a-bridge from nothing until 300 s, then m-bridge from what stands: only
+    parts standing then and not in m-bridge come out, and the structure ends as m-bridge."""
+    out = tmp_path / "switch"
+    summary = trussim.build("a-bridge", switch_to="m-bridge", switch_at=300.0, seed=0,
+                            out=out)
+    assert summary["completed"], summary.get("reason")
+    r = summary["reconfiguration"]
+    assert r["switch_at"] == 300.0 and 0 < r["standing_at_switch"] < 156
+    events = read_events(out / "events.jsonl")
+    switch = [e for e in events if e["event"] == "new_target"]
+    assert len(switch) == 1 and switch[0]["t"] == 300.0
+    assert all(e["t"] >= 300.0 for e in events if e["event"] == "removed")
+    a_to_m = reconfiguration(load_structure("a-bridge"), load_structure("m-bridge"))
+    index = {s.key: k for k, s in enumerate(a_to_m.union.slots)}
+    standing = set()
+    for e in events:
+        if e["event"] == "placed":
+            k = index[e["slot"]]
+            assert k in (a_to_m.source_slots if e["t"] < 300.0 else a_to_m.goal)
+            standing.add(k)
+        elif e["event"] == "removed":
+            k = index[e["slot"]]
+            assert k in standing and k not in a_to_m.goal
+            standing.discard(k)
+    assert standing == set(a_to_m.goal)
+    assert r["kept"] + r["moved"] + r["returned"] == r["standing_at_switch"]
+    assert r["kept"] + r["moved"] + r["from_depot"] == len(a_to_m.goal)
+
+
+def test_a_switch_needs_its_time_its_target_and_no_from():
+    with pytest.raises(ConfigError, match="--switch-at"):
+        trussim.build("a-bridge", switch_to="m-bridge")
+    with pytest.raises(ConfigError, match="--switch-at"):
+        trussim.build("a-bridge", switch_at=10.0)
+    with pytest.raises(ConfigError, match="without --from"):
+        trussim.build("a-bridge", switch_to="m-bridge", switch_at=10.0, rebuild_from="m-bridge")
+    with pytest.raises(ConfigError, match="must be a finite number"):
+        trussim.build("a-bridge", switch_to="m-bridge", switch_at=float("nan"))

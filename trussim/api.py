@@ -118,6 +118,7 @@ class BuildPlan:
     config: KinematicConfig | PhysicsConfig
     out: Path | None
     rebuild: Reconfiguration | None = None  # `rebuild_from` given: what becomes what
+    switch: Reconfiguration | None = None  # `switch_to` given: the target given mid-build
 
 
 def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
@@ -131,14 +132,18 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
                physics_params: PhysicsParams | None = None,
                failures: Sequence[str | Failure] = (), fail_random: int = 0,
                spares: int = 0, rebuild_from: str | os.PathLike | Truss | None = None,
-               alpha: float = 1.0) -> BuildPlan:
+               alpha: float = 1.0, switch_to: str | os.PathLike | Truss | None = None,
+               switch_at: float | None = None) -> BuildPlan:
     """Check every argument of :func:`build` (cheap ones first, the structure, then the
     output folder), so that bad input is refused before any work: nothing is written."""
     limits = make_limits(limits)
     world = str(checks.choice("--world", world, WORLDS))
-    if rebuild_from is not None and world == "physics":
-        raise ConfigError("--from (reconfiguration) is built in the kinematic world only so "
-                          "far: use --world kinematic")
+    if (rebuild_from is not None or switch_to is not None) and world == "physics":
+        raise ConfigError("--from / --to (reconfiguration) is built in the kinematic world "
+                          "only so far: use --world kinematic")
+    if (switch_to is None) != (switch_at is None) or (switch_to and rebuild_from):
+        raise ConfigError("a new target during a build is STRUCTURE --to STRUCTURE "
+                          "--switch-at SECONDS (without --from)")
     failing = _failures(world, failures, fail_random, spares)
     given = {"assembly_time": assembly_time, "speed": speed, "dim": dim}
     if world == "physics":
@@ -179,9 +184,17 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
             speed=1.0 if speed is None else checks.number("--speed", speed,
                                                           checks.BOUNDS["--speed"]),
             dim=2 if dim is None else int(checks.choice("--dim", dim, (2, 3))),  # type: ignore
-            alpha=checks.number("--alpha", alpha, 1e6))
+            alpha=checks.number("--alpha", alpha, 1e6),
+            switch_at=None if switch_at is None else checks.number(
+                "--switch-at", switch_at, 100_000.0 if max_time is None else max_time))
     truss = _truss(structure, limits)
-    rebuild = None
+    rebuild = switch = None
+    if switch_to is not None:
+        if config.order == "connected":
+            raise ConfigError("--order connected (construction in order) cannot take a new "
+                              "target during the build: choose one of auto, grounded, free")
+        switch = reconfiguration(truss, _truss(switch_to, limits))
+        truss = switch.union
     if rebuild_from is not None:
         rebuild = reconfiguration(_rebuild_source(rebuild_from, limits), truss)
         if rebuild.counts()["added"] + rebuild.counts()["removed"] == 0:
@@ -196,7 +209,7 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
         raise ConfigError(f"--assemblers {config.assemblers}: more assemblers than the "
                           f"{len(truss.slots)} parts of {truss.name!r} in the physics world")
     return BuildPlan(truss, world, seed, config, None if out is None else check_out_dir(out),
-                     rebuild)
+                     rebuild, switch)
 
 
 def _rebuild_source(spec: str | os.PathLike | Truss, limits: Limits) -> Truss:
@@ -243,7 +256,8 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
           physics_params: PhysicsParams | None = None,
           failures: Sequence[str | Failure] = (), fail_random: int = 0,
           spares: int = 0, rebuild_from: str | os.PathLike | Truss | None = None,
-          alpha: float = 1.0) -> dict:
+          alpha: float = 1.0, switch_to: str | os.PathLike | Truss | None = None,
+          switch_at: float | None = None) -> dict:
     """Build a structure and return its summary; with `out`, also write the run folder.
 
     `failures` ("assembler:1@300", ...), `fail_random` (that many assemblers fail at random
@@ -253,7 +267,9 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
     `rebuild_from` (a structure, structure file or finished run folder) makes the build a
     reconfiguration (Sec. IV-C): that structure stands at the start and becomes `structure`,
     its redundant parts taken out and reused; `alpha` is Eq. 16's workload ratio of taking
-    a part out to putting one in (kinematic world).
+    a part out to putting one in (kinematic world). `switch_to` with `switch_at` (s from the
+    start of the run): `structure` is built from nothing until then, when `switch_to` is
+    given as the new target and what stands is reconfigured into it.
 
     `max_time` defaults to 100000 s in the kinematic world and 3600 s in the physics world;
     `assembly_time` (5 s), `speed` (1 m/s) and `dim` (2) are the kinematic world's and are
@@ -267,7 +283,8 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
                       policy=policy, order=order, dim=dim, seed=seed, max_time=max_time,
                       out=out, limits=limits, physics_params=physics_params,
                       failures=failures, fail_random=fail_random, spares=spares,
-                      rebuild_from=rebuild_from, alpha=alpha)
+                      rebuild_from=rebuild_from, alpha=alpha, switch_to=switch_to,
+                      switch_at=switch_at)
     return run_build(plan, checks.callback("progress", progress))  # type: ignore[arg-type]
 
 
@@ -282,14 +299,14 @@ def run_build(plan: BuildPlan, progress: Callable[[float], None] | None = None, 
     if plan.world == "physics":
         return _build_physics(truss, config, seed=seed, out=out, progress=progress,
                               report=report, interrupt=interrupt)
-    result = KinematicWorld(truss, config, np.random.default_rng(seed),
-                            rebuild=plan.rebuild).run(interrupt=interrupt, progress=report)
+    result = KinematicWorld(truss, config, np.random.default_rng(seed), rebuild=plan.rebuild,
+                            switch=plan.switch).run(interrupt=interrupt, progress=report)
     summary = dict(result.summary, seed=seed)
     if out is not None:
-        rb = plan.rebuild
+        rb = plan.rebuild or plan.switch
         extra = None if rb is None else {"reconfiguration": {
             "from": rb.source.to_dict(), "to": rb.target.to_dict(),
-            "kinds": [k.value for k in rb.kinds]}}
+            "switch_at": config.switch_at}}
         _write_run(out, truss, "kinematic", seed, config, summary, result, extra=extra)
     if progress is not None:
         progress(1.0)

@@ -96,7 +96,11 @@ def make_parser() -> argparse.ArgumentParser:
                             "run folder built, stands at the start and becomes --to; kinematic "
                             "world")
     build.add_argument("--to", metavar="STRUCTURE", default=None,
-                       help="the structure a reconfiguration builds (with --from)")
+                       help="the structure a reconfiguration builds (with --from, or with "
+                            "--switch-at: given during the build of STRUCTURE)")
+    build.add_argument("--switch-at", default=None, metavar="SECONDS",
+                       help="with --to: build STRUCTURE until this simulated time, then "
+                            "reconfigure what stands into --to")
     build.add_argument("--alpha", default=1.0,
                        help="reconfiguration: workload ratio of taking a part out to putting "
                             "one in (Eq. 16)")
@@ -259,7 +263,7 @@ def _build(args, out) -> int:
     from trussim.envs.runner import INTERRUPTED
     from trussim.progress import ProgressLine
 
-    structure = _structure_to_build(args)
+    structure, switch_to = _structure_to_build(args)
     plan = plan_build(structure, world=args.world, assemblers=_int(args.assemblers),
                       deliverers=_int(args.deliverers),
                       assembly_time=_float(getattr(args, "assembly_time", None)),
@@ -270,7 +274,8 @@ def _build(args, out) -> int:
                       max_time=_float(args.max_time), out=args.out, limits=_limits(args),
                       failures=args.fail, fail_random=_int(args.fail_random),
                       spares=_int(args.spares), rebuild_from=args.rebuild_from,
-                      alpha=_float(args.alpha))
+                      alpha=_float(args.alpha), switch_to=switch_to,
+                      switch_at=None if args.switch_at is None else _float(args.switch_at))
     run_dir = args.out if args.out is not None else \
         default_run_dir(plan.truss.name, plan.world, plan.seed)
     plan = replace(plan, out=check_out_dir(run_dir))
@@ -303,8 +308,15 @@ def _build(args, out) -> int:
     return EXIT_OK if summary["completed"] else EXIT_INCOMPLETE
 
 
-def _structure_to_build(args) -> str:
-    """STRUCTURE, or --to with --from (a reconfiguration); one error for a mix-up."""
+def _structure_to_build(args) -> tuple[str, str | None]:
+    """What to build and the target given during the build: STRUCTURE, --to with --from (a
+    reconfiguration), or STRUCTURE --to with --switch-at; one error for a mix-up."""
+    if args.switch_at is not None:
+        if args.to is None or args.rebuild_from is not None:
+            raise ConfigError("--switch-at needs --to and no --from: STRUCTURE --to "
+                              "STRUCTURE --switch-at SECONDS gives the new target during the "
+                              "build of the first")
+        return args.structure or "a-bridge-3d", args.to
     if args.to is not None and args.structure is not None:
         raise ConfigError(f"give the structure to build once: STRUCTURE {args.structure!r} or "
                           f"--to {args.to!r} (with --from), not both")
@@ -312,7 +324,7 @@ def _structure_to_build(args) -> str:
         given, missing = ("--to", "--from") if args.to is not None else ("--from", "--to")
         raise ConfigError(f"{given} needs {missing}: a reconfiguration is --from STRUCTURE|"
                           "RUN_DIR --to STRUCTURE")
-    return args.to or args.structure or "a-bridge-3d"
+    return args.to or args.structure or "a-bridge-3d", None
 
 
 @contextmanager
