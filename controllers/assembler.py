@@ -190,9 +190,13 @@ class AssemblerAgent:
         return left
 
     def _removal_options(self) -> list[int]:
-        """Slots of its region it may take a part out of now (none a robot it hears has
-        claimed)."""
-        mask = self.rules.removable_mask(self._known_frozen)
+        """Slots of its region it may take a part out of now. The parts robots it hears are
+        taking out count as gone already: two removals each allowed alone may together cut
+        a part off the ground (M to A, seed 3: two links holding one hub, taken out 0.3 s
+        apart by two robots)."""
+        going = [k for k in self.claimed if k != self.task and self.rules.removal[k]]
+        done = self._known_frozen.union(going) if going else self._known_frozen
+        mask = self.rules.removable_mask(done)
         return [k for k in self.region if mask[k]
                 and (k not in self.claimed or k == self.task)]
 
@@ -491,6 +495,22 @@ class AssemblerAgent:
             self.removing = True
             self.state = AssemblerState.DISASSEMBLING
 
+    def _waiting_place(self) -> np.ndarray | None:
+        """Where it waits in a reconfiguration, with nothing promised to it: at the most
+        demanding slot of its region it could fill now, else at the part it would take out
+        next. The work lies where the two structures differ, perhaps far from where the
+        robot stands, and a deliverer asks the robots it hears there (None: where it is)."""
+        if not self.rules.rebuilding or self.promised:
+            return None
+        options = self._options()
+        if options:
+            unbuilt = [k for k in self.nearby if self._unplaced[k]]
+            slot = options[int(np.argmax(slot_demand(self.truss, options, unbuilt,
+                                                     self.demand_scale)))]
+        else:
+            slot = self.choose_removal()
+        return None if slot is None else self.work_position(slot)
+
     def choose_removal(self) -> int | None:
         """findOptimalEdge (Algorithm 5, line 5): the removable slot of its region with the
         most still to come out around it (ties: lowest index); None if there is none."""
@@ -541,14 +561,29 @@ class AssemblerAgent:
         target)."""
         if self.state is AssemblerState.MOVING_DISASSEMBLY:
             goal = self.work_position(self.task)
+            if self.task not in self._removal_options():
+                # (what it has heard since it chose forbids it now: it chooses again)
+                self.task, self.removing = None, False
+                self.state = AssemblerState.WAITING
+                return None, "accept", ()
             if not reached(obs, goal):
                 return goal, "approach", self.task
             self.state = AssemblerState.DISASSEMBLING
             self.started = obs.time
         if self.held is None:
             return None, "remove", self.task
-        # (any deliverer that asked may take it: one that asked first may have failed)
-        return None, "give", tuple(sorted(self.requests, key=lambda j: (self.requests[j], j)))
+        if not self.requests and any(self.rules.type_of[k] == self.held
+                                     for k in self._options()):
+            # (a part in its hands that no deliverer has asked for and that fits a slot of its
+            # own region: it puts it in itself, a deliverer's trip saved)
+            self.removing = False
+            self.task = self.choose_slot(self.held)
+            self.state = AssemblerState.MOVING_ASSEMBLY
+            return self.work_position(self.task), "approach", self.task
+        # (any deliverer that asked may take it: one that asked first may have failed; with
+        # none asking, it waits where deliverers look for parts, as in WAITING)
+        return (None if self.requests else self._waiting_place()), "give", tuple(
+            sorted(self.requests, key=lambda j: (self.requests[j], j)))
 
     def step(self, obs: AssemblerObservation) -> Command:
         heard = self._listen(obs)
@@ -581,6 +616,7 @@ class AssemblerAgent:
                     self.requests.clear()
                     self._promises += 1
                 action = "accept"
+                goal = self._waiting_place()
         if self.state in (AssemblerState.MOVING_DISASSEMBLY, AssemblerState.DISASSEMBLING):
             goal, action, target = self._disassembly(obs)
         if self.state is AssemblerState.MOVING_ASSEMBLY:

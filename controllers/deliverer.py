@@ -260,6 +260,9 @@ class DelivererAgent:
                     self.state is DelivererState.TO_SOURCE:
                 # (nothing to fetch here: what is left is to take out)
                 goal, action, target = self._from_structure(obs, heard, messages)
+                if goal is None:  # (nothing to take out that it knows of: a part from here)
+                    goal = self.depot
+                    action, target = self._at_depot(obs, heard)
                 return Command(goal=goal, action=action, target=target,
                                messages=tuple(messages))
 
@@ -419,7 +422,7 @@ class DelivererAgent:
             self.retries = 0
             self.state = DelivererState.TO_TARGET
             return None, None
-        self.returning = False
+        returned, self.returning = self.returning, False
         if self.rebuild is not None and not self.rebuild.targets(self._placed).any():
             # a reconfiguration with no slot left to fill that it knows of: done, or back
             # to the parts still to come out
@@ -427,6 +430,11 @@ class DelivererAgent:
             self.done = not self.rebuild.sources(self._placed).any()
             if self.done:
                 self.state = DelivererState.IDLE
+            return None, None
+        if self.rebuild is not None and returned:
+            # (it came to give a part back: its next part comes from the structure if it can;
+            # a part taken out and left in an assembler's hands waits for an empty cradle)
+            self._depot_trip = False
             return None, None
         # Algorithm 1: t ~ phi_t; fetch what the robots around t can place now (from what it
         # hears here, else from what it heard last)

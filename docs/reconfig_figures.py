@@ -25,8 +25,10 @@ from trussim.models.truss import load_structure
 TEAM = 4
 
 
-def checked(rb, result) -> list[str]:
-    """What is wrong with a finished reconfiguration (nothing, for a good one)."""
+def checked(rb, result, switched: bool = False) -> list[str]:
+    """What is wrong with a finished reconfiguration (nothing, for a good one); `switched`:
+    its target was given during the build (a removal may only take out what stands and the
+    new structure does not hold)."""
     rules = BuildRules(rb.union, "auto", start=rb.start, removed=rb.start - rb.goal)
     index = {s.key: k for k, s in enumerate(rb.union.slots)}
     standing, wrong = set(rb.start), []
@@ -35,7 +37,7 @@ def checked(rb, result) -> list[str]:
             standing.add(index[e["slot"]])
         elif e["event"] == "removed":
             k = index[e["slot"]]
-            if rb.kinds[k] is not SlotKind.REMOVED:
+            if (k in rb.goal) if switched else rb.kinds[k] is not SlotKind.REMOVED:
                 wrong.append(f"common slot {e['slot']} removed")
             before = grounded_parts(rules, standing) - {k}
             standing.discard(k)
@@ -43,9 +45,11 @@ def checked(rb, result) -> list[str]:
                 wrong.append(f"removing {e['slot']} cut parts off the ground")
     if result.summary["completed"] and standing != set(rb.goal):
         wrong.append("the final structure is not the target")
-    r = result.summary["reconfiguration"]
-    if r["kept"] + r["moved"] + r["returned"] + result.summary["parts_lost"] < len(rb.start) \
-            and result.summary["completed"]:
+    r = result.summary.get("reconfiguration", {})
+    stood = r.get("standing_at_switch", len(rb.start))
+    if result.summary["completed"] and (
+            r["kept"] + r["moved"] + r["returned"] + result.summary["parts_lost"] < stood
+            or r["kept"] + r["moved"] + r["from_depot"] != len(rb.goal)):
         wrong.append("parts not conserved")
     return wrong
 
@@ -62,11 +66,19 @@ def balance(trace: dict, start: float) -> dict:
     return out
 
 
-def one(job: tuple[str, str | None, int, tuple[str, ...]]) -> dict:
-    target, source, seed, failures = job
+def one(job: tuple[str, str | None, int, tuple[str, ...], float | None]) -> dict:
+    target, source, seed, failures, switch_at = job
     cfg = KinematicConfig(assemblers=TEAM, deliverers=TEAM, failures=tuple(
         trussim.envs.failures.parse_failure(f) for f in failures), spares=1 if failures else 0,
-        **({} if source else {"order": "grounded"}))
+        switch_at=switch_at, **({} if source else {"order": "grounded"}))
+    if switch_at is not None:  # (source first, from nothing; target given at switch_at)
+        rb = reconfiguration(load_structure(source), load_structure(target))
+        result = KinematicWorld(rb.union, cfg, np.random.default_rng(seed), switch=rb).run()
+        s = result.summary
+        r = s.get("reconfiguration", {})
+        return {"seed": seed, "completed": s["completed"], "time": s["construction_time"],
+                "wrong": checked(rb.at(frozenset()), result, switched=True), **r,
+                **balance(result.trace, float(switch_at)), "lost": s["parts_lost"]}
     if source is None:
         result = KinematicWorld(load_structure(target), cfg, np.random.default_rng(seed)).run()
         return {"seed": seed, "completed": result.summary["completed"],
@@ -102,15 +114,25 @@ def table(name: str, rows: list[dict]) -> None:
 
 def pictures(folder: Path) -> None:
     """Fig. 9's snapshots and the demanding masses over time, for seed 0 of A to M."""
+    import shutil
+    import tempfile
+
     from trussim.render.plots import plot_run
     from trussim.render.topdown import snapshot
 
-    run = folder / "a-to-m"
-    trussim.build("m-bridge", rebuild_from="a-bridge", assemblers=TEAM, deliverers=TEAM,
-                  seed=0, out=run)
-    for t, name in ((0.0, "start"), (60.0, "60s"), (150.0, "150s"), (None, "end")):
-        snapshot(run, folder / f"reconfig-a-to-m-{name}.png", t=t, size=(800, 600))
-    plot_run(run, folder / "a-to-m-plots")
+    with tempfile.TemporaryDirectory() as tmp:
+        run = Path(tmp) / "a-to-m"
+        trussim.build("m-bridge", rebuild_from="a-bridge", assemblers=TEAM, deliverers=TEAM,
+                      seed=0, out=run)
+        for t, name in ((0.0, "start"), (60.0, "60s"), (150.0, "150s"), (None, "end")):
+            snapshot(run, folder / f"reconfig-a-to-m-{name}.png", t=t, size=(800, 600))
+        plot_run(run, Path(tmp) / "plots")
+        shutil.copy(Path(tmp) / "plots" / "demand.png", folder / "reconfig-demand-a-to-m.png")
+        switched = Path(tmp) / "switch"
+        trussim.build("a-bridge", switch_to="m-bridge", switch_at=300.0, assemblers=TEAM,
+                      deliverers=TEAM, seed=0, out=switched)
+        for t in (299.0, 301.0):
+            snapshot(switched, folder / f"reconfig-switch-{int(t)}s.png", t=t, size=(800, 600))
 
 
 def main() -> None:
@@ -120,18 +142,20 @@ def main() -> None:
     args = ap.parse_args()
     print(machine_line())
     seeds = range(args.seeds)
-    cases = [("A to M", "m-bridge", "a-bridge", ()),
-             ("M to A", "a-bridge", "m-bridge", ()),
-             ("M from nothing", "m-bridge", None, ()),
-             ("A from nothing", "a-bridge", None, ()),
+    cases = [("A to M", "m-bridge", "a-bridge", (), None),
+             ("M to A", "a-bridge", "m-bridge", (), None),
+             ("M from nothing", "m-bridge", None, (), None),
+             ("A from nothing", "a-bridge", None, (), None),
              ("A to M, assembler 1 fails at 100 s, 1 spare", "m-bridge", "a-bridge",
-              ("assembler:1@100",))]
+              ("assembler:1@100",), None),
+             ("A from nothing, M given at 300 s", "m-bridge", "a-bridge", (), 300.0)]
     print("| case | completed | time (s) mean / sd | kept | moved | returned | from depot | "
           "dev Delta M^a mean / worst | dev Delta M^d | dev sum |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     with ProcessPoolExecutor(2) as pool:
-        for name, target, source, failures in cases:
-            rows = list(pool.map(one, [(target, source, s, failures) for s in seeds]))
+        for name, target, source, failures, switch_at in cases:
+            rows = list(pool.map(one, [(target, source, s, failures, switch_at)
+                                       for s in seeds]))
             table(name, rows)
     if args.pictures is not None:
         pictures(args.pictures)

@@ -391,3 +391,57 @@ def test_a_switch_needs_its_time_its_target_and_no_from():
         trussim.build("a-bridge", switch_to="m-bridge", switch_at=10.0, rebuild_from="m-bridge")
     with pytest.raises(ConfigError, match="must be a finite number"):
         trussim.build("a-bridge", switch_to="m-bridge", switch_at=float("nan"))
+
+
+def _deliverer(rb, seed=0):
+    from trussim.controllers.deliverer import DelivererAgent
+    from trussim.controllers.rebuild import RebuildPlan
+
+    rules = _rules(rb)
+    density = rb.difference_density(2)
+    plan = RebuildPlan(density, rules.addable, rules.removal, rules.type_of)
+    return DelivererAgent(0, density, rules.types, np.zeros(2), "local-max",
+                          np.random.default_rng(seed), rebuild=plan)
+
+
+def _giver(state, serving=(), placed=frozenset()):
+    from trussim.controllers.messages import AssemblerBroadcast
+
+    return AssemblerBroadcast(
+        id=3, position=np.array([4.0, 5.0]), centre=np.array([4.0, 5.0]), state=state,
+        mass=1.0, demand=(1.0, 1.0, 1.0), placeable=(1, 1, 1), can_accept=(), neighbours=(),
+        placed=placed, removal_demand=5.0, removable=1, serving=serving)
+
+
+def _dobs(pos, goal, heard, carrying=None):
+    from trussim.controllers.messages import DelivererObservation
+
+    return DelivererObservation(0, 0.0, np.asarray(pos, float), goal, True, carrying, False,
+                                None, (heard,))
+
+
+def test_deliverer_cancels_a_request_the_assembler_turned_down(a_to_m):
+    from trussim.controllers.messages import AssemblerState, Request
+
+    d = _deliverer(a_to_m)
+    source = d.step(_dobs([0, 0], None, _giver(AssemblerState.WAITING))).goal
+    d.step(_dobs(source, source, _giver(AssemblerState.WAITING)))
+    assert d.state.value == "PICKING"
+    # the assembler heard the request and did not take it (nothing it may take out now)
+    c = d.step(_dobs(source, source, _giver(AssemblerState.WAITING, serving=())))
+    assert (3, Request(0, cancel=True)) in c.messages and d.state.value != "PICKING"
+
+
+def test_deliverer_returns_a_part_the_new_structure_has_no_slot_for(a_to_m):
+    from trussim.controllers.messages import AssemblerState
+
+    d = _deliverer(a_to_m)
+    source = d.step(_dobs([0, 0], None, _giver(AssemblerState.WAITING))).goal
+    d.step(_dobs(source, source, _giver(AssemblerState.WAITING)))
+    # it has heard every added connector placed: a connector taken out is not wanted
+    rules = _rules(a_to_m)
+    connectors = frozenset(k for k in np.flatnonzero(rules.addable)
+                           if rules.type_of[k] == "connector")
+    c = d.step(_dobs(source, source, _giver(AssemblerState.DISASSEMBLING, serving=(0,),
+                                            placed=connectors), carrying="connector"))
+    assert d.returning and d.state.value == "ToSOURCE" and np.array_equal(c.goal, d.depot)
