@@ -78,10 +78,10 @@ def write_trace(arrays: dict[str, np.ndarray], path) -> None:
 
 KEYS = ("t", "positions", "states", "centres", "part_status", "slot_placed", "demand",
         "masses", "H", "demand_parts", "depot", "coverage_positions", "coverage_masses",
-        "coverage_cost")
+        "coverage_cost", "removal_demand")
 """What readers use (a trace may hold more: ``demand_by_type``)."""
 PER_FRAME = ("positions", "states", "centres", "part_status", "slot_placed", "demand", "masses",
-             "H", "demand_parts")
+             "H", "demand_parts", "removal_demand")
 
 
 def read_trace(path) -> dict[str, np.ndarray]:
