@@ -128,6 +128,8 @@ def pictures(folder: Path) -> None:
             snapshot(run, folder / f"reconfig-a-to-m-{name}.png", t=t, size=(800, 600))
         plot_run(run, Path(tmp) / "plots")
         shutil.copy(Path(tmp) / "plots" / "demand.png", folder / "reconfig-demand-a-to-m.png")
+        shutil.copy(Path(tmp) / "plots" / "difference.png",
+                    folder / "reconfig-difference-a-to-m.png")
         switched = Path(tmp) / "switch"
         trussim.build("a-bridge", switch_to="m-bridge", switch_at=300.0, assemblers=TEAM,
                       deliverers=TEAM, seed=0, out=switched)

@@ -9,7 +9,9 @@
 * ``cost.png``: the coverage cost H of the team over the build (the paper's Fig. 6);
   robot failures are marked on it and on ``masses.png`` (where a failed robot's line ends);
 * ``centres.png``: the virtual centres' x and y over the build;
-* ``parts_placed.png``: parts placed over time.
+* ``parts_placed.png``: parts placed over time;
+* ``difference.png`` (a reconfiguration): the difference density of Eq. 16 and the regions it
+  was partitioned into (the paper's Fig. 9(c)).
 
 The first three need ``trace.npz`` (a kinematic run, or a physics run that writes one); parts
 placed comes from ``trace.npz`` or ``states.npz``. A plot whose data the folder lacks is
@@ -177,4 +179,29 @@ def plot_run(run_dir: str | os.PathLike, out_dir: str | os.PathLike) -> PlotResu
         result.skipped["parts_placed.png"] = "no record of placed parts"
     else:
         result.written.append(_placed(run, *placed, out / "parts_placed.png"))
+    if run.reconfiguration is not None and trace is not None and "centres" in trace:
+        result.written.append(_difference(run, trace, out / "difference.png"))
     return result
+
+
+def _difference(run: Run, trace: dict, path: Path) -> Path:
+    """A reconfiguration (Fig. 9(c)): the difference density it was partitioned by and the
+    regions once the first coverage had ended (with --switch-at: once the new target was
+    given and the team had partitioned again, 30 s on)."""
+    from trussim.render.figures import plot_partition
+
+    rb = run.reconfiguration
+    alpha = float(run.info.get("config", {}).get("alpha", 1.0))
+    t = np.asarray(trace["t"], dtype=float)
+    switch_at = run.info.get("reconfiguration", {}).get("switch_at")
+    when = float(run.summary.get("coverage_time") or 0.0) if switch_at is None else \
+        float(switch_at) + 30.0
+    row = min(int(np.searchsorted(t, when, side="right")) - 1, len(t) - 1)
+    if switch_at is not None:
+        placed = np.asarray(trace["slot_placed"])[int(np.searchsorted(t, float(switch_at)))]
+        rb = rb.at(frozenset(np.flatnonzero(placed).tolist()))
+    centres = np.asarray(trace["centres"])[max(row, 0)][:, :2]
+    masses = np.asarray(trace["masses"])[max(row, 0)]
+    return plot_partition(rb.difference_density(run.dim, alpha), centres, masses, path,
+                          title=f"{run.name}: |phi_t2 - phi_t1| (Eq. 16) and the regions at "
+                                f"t = {t[max(row, 0)]:.1f} s")

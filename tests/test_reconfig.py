@@ -15,6 +15,7 @@ from trussim.envs.runfolder import read_events
 from trussim.errors import ConfigError
 from trussim.models.reconfig import SlotKind, reconfiguration
 from trussim.models.truss import LinkType, Truss, load_structure
+from trussim.render.runs import open_run
 
 
 @pytest.fixture(scope="module")
@@ -179,6 +180,16 @@ def test_a_reconfiguration_ends_as_the_new_structure(tmp_path, source, target):
     assert r["work_done"] == r["work_required"] == 55
     info = json.loads((out / "run.json").read_text())
     assert info["reconfiguration"]["to"]["name"] == target
+    if source == "a-bridge":  # (the pictures: Fig. 9's difference density and regions)
+        from trussim.render.plots import plot_run
+        from trussim.render.topdown import TopDown
+
+        written = {p.name for p in plot_run(out, tmp_path / "plots").written}
+        assert {"difference.png", "demand.png"} <= written
+        view = TopDown(open_run(out))
+        np.testing.assert_array_equal(view.density.weights,
+                                      rb.difference_density(2).weights)
+        assert view.to_remove.sum() == rb.counts()["removed"]
     # every removal was asked for by a deliverer and its part collected
     counts = {k: sum(e["event"] == k for e in events) for k in ("removed", "collect")}
     assert counts["removed"] == counts["collect"] == rb.counts()["removed"]
