@@ -104,16 +104,22 @@ def test_a_common_slot_is_never_removable(a_to_m):
         BuildRules(a_to_m.union, "auto", start=frozenset(), removed=frozenset(kept.tolist()))
 
 
-def test_a_removal_that_would_cut_a_part_off_the_ground_is_refused():
-    """A triangle on the ground with a hub hanging from it by one link: the link holds the
-    hub."""
+def _hanging_hub():
+    """A triangle on the ground (node 0 grounded) and, in the old structure, hub 2 hanging
+    from it by link 1-2."""
     link = LinkType("side", 1.0, 0.01)
     nodes = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [0.5, 0.75**0.5, 0]], dtype=float)
     source = Truss("chain", nodes, ((0, 1), (1, 2), (0, 3), (1, 3)), ("side",) * 4,
                    {"side": link}, (0,))
     target = Truss("stub", nodes[[0, 1, 3]], ((0, 1), (0, 2), (1, 2)), ("side",) * 3,
                    {"side": link}, (0,))
-    rb = reconfiguration(source, target)
+    return reconfiguration(source, target)
+
+
+def test_a_removal_that_would_cut_a_part_off_the_ground_is_refused():
+    """A triangle on the ground with a hub hanging from it by one link: the link holds the
+    hub."""
+    rb = _hanging_hub()
     rules = _rules(rb)
     keys = {s.key: k for k, s in enumerate(rb.union.slots)}
     removable = {rb.union.slots[k].key for k in np.flatnonzero(rules.removable_mask(frozenset()))}
@@ -271,15 +277,9 @@ def test_assembler_takes_a_part_out_on_request_and_hands_it_over(a_to_m):
 
 
 def test_assembler_declines_a_request_it_cannot_serve():
-    link = LinkType("side", 1.0, 0.01)
-    nodes = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [0.5, 0.75**0.5, 0]], dtype=float)
-    source = Truss("chain", nodes, ((0, 1), (1, 2), (0, 3), (1, 3)), ("side",) * 4,
-                   {"side": link}, (0,))
-    target = Truss("stub", nodes[[0, 1, 3]], ((0, 1), (0, 2), (1, 2)), ("side",) * 3,
-                   {"side": link}, (0,))
     from trussim.controllers.messages import Request
 
-    a = _lone_assembler(reconfiguration(source, target))
+    a = _lone_assembler(_hanging_hub())
     keys = {s.key: k for k, s in enumerate(a.truss.slots)}
     a.known_placed.add(keys["node:2"])  # (the hub is out: its link may come out now)
     a._placed_changed({keys["node:2"]})
