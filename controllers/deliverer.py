@@ -278,43 +278,48 @@ class DelivererAgent:
                 self._give_up_or_retry(obs.carrying)
 
         if self.state is DelivererState.TO_ASSEMBLY:
-            b = heard.get(self.chosen)
-            if b is not None:
-                watch = (self.chosen, b.state)
-                if watch != self._watch:
-                    self._watch, self._watch_since = watch, obs.time
-            stuck = b is not None and (obs.time - self._watch_since > self.patience
-                                       or self.chosen in self._stuck)
-            if stuck:
-                self._passed = self._passed | {self.chosen}
-            if b is None or stuck or (b.state is AssemblerState.WAITING
-                                      and obs.carrying not in b.can_accept):
-                # gone out of range, ready but unable to place this type now (its
-                # broadcast says so, wherever the deliverer is), or no change in it for
-                # `patience`: next candidate by demand
-                messages.append((self.chosen, Promise(self.id, obs.carrying, cancel=True)))
-                self._watch = None
-                nxt = self.pick(obs.carrying, self.candidates, heard,
-                                exclude=self._passed | {self.chosen})
-                self.chosen = nxt
-                if nxt is None:
-                    self._give_up_or_retry(obs.carrying)
-                else:
-                    messages.append((nxt, Promise(self.id, obs.carrying)))
-                    b = heard[nxt]
-            if self.state is DelivererState.TO_ASSEMBLY:
-                if b.state is AssemblerState.WAITING:
-                    goal, action, target = b.position, "approach", b.id
-                    if reached(obs, b.position, MEET_TOLERANCE) and obs.carrying in b.can_accept:
-                        action = "handover"
-                else:
-                    goal = obs.position  # hold here until it is ready
+            goal, action, target = self._to_assembly(obs, heard, messages, action, target)
 
         if self.state is DelivererState.TO_SOURCE:
             goal = self.depot
         elif self.state is DelivererState.TO_TARGET:
             goal = self.target
         return Command(goal=goal, action=action, target=target, messages=tuple(messages))
+
+    def _to_assembly(self, obs: DelivererObservation, heard: dict[int, AssemblerBroadcast],
+                     messages: list, action, target) -> tuple:
+        """ToASSEMBLY: go to the chosen robot and hand the part over once it can take it; a
+        robot gone, unable to take it, or stuck gives way to the next candidate by demand
+        (goal, action, target; goal None once it gives up on all of them)."""
+        b = heard.get(self.chosen)
+        if b is not None:
+            watch = (self.chosen, b.state)
+            if watch != self._watch:
+                self._watch, self._watch_since = watch, obs.time
+        stuck = b is not None and (obs.time - self._watch_since > self.patience
+                                   or self.chosen in self._stuck)
+        if stuck:
+            self._passed = self._passed | {self.chosen}
+        if b is None or stuck or (b.state is AssemblerState.WAITING
+                                  and obs.carrying not in b.can_accept):
+            # gone out of range, ready but unable to place this type now (its broadcast
+            # says so, wherever the deliverer is), or no change in it for `patience`: next
+            # candidate by demand
+            messages.append((self.chosen, Promise(self.id, obs.carrying, cancel=True)))
+            self._watch = None
+            nxt = self.pick(obs.carrying, self.candidates, heard,
+                            exclude=self._passed | {self.chosen})
+            self.chosen = nxt
+            if nxt is None:
+                self._give_up_or_retry(obs.carrying)
+                return None, action, target
+            messages.append((nxt, Promise(self.id, obs.carrying)))
+            b = heard[nxt]
+        if b.state is AssemblerState.WAITING:
+            if reached(obs, b.position, MEET_TOLERANCE) and obs.carrying in b.can_accept:
+                return b.position, "handover", b.id
+            return b.position, "approach", b.id
+        return obs.position, action, target  # hold here until it is ready
 
     def _from_structure(self, obs: DelivererObservation, heard: dict[int, AssemblerBroadcast],
                         messages: list) -> tuple:

@@ -61,32 +61,8 @@ def _limits(args: argparse.Namespace):
     return parse_limit_flags(getattr(args, "limit", None))
 
 
-def make_parser() -> argparse.ArgumentParser:
-    fmt = argparse.ArgumentDefaultsHelpFormatter
-    parser = _Parser(prog="trussim", description=__doc__.split("\n\n")[0],
-                     formatter_class=fmt)
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
-    sub.add_parser("structures", help="list the built-in structures", formatter_class=fmt)
-
-    show = sub.add_parser("show", help="draw a structure to a PNG", formatter_class=fmt)
-    show.add_argument("structure", metavar="STRUCTURE", help="built-in name or .toml/.json file")
-    show.add_argument("--png", required=True, metavar="FILE", help="where to write the picture")
-    _add_limit(show)
-
-    part = sub.add_parser("partition", help="equal-mass partitioning alone (Eqs. 2-7)",
-                          formatter_class=fmt)
-    part.add_argument("structure", metavar="STRUCTURE", help="built-in name or file")
-    part.add_argument("--robots", required=True,
-                      help="number of assembling robots (at most the robots limit, 50)")
-    part.add_argument("--seed", default=0, help="random seed")
-    part.add_argument("--comm-range", default=6.0, help="communication range (m)")
-    part.add_argument("--dim", type=int, choices=(2, 3), default=2,
-                      help="2: ground robots (z projected), 3: free-flying robots")
-    part.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    part.add_argument("--plot", metavar="FILE", help="write a picture like the paper's Fig. 1")
-    _add_limit(part)
-
+def _add_build_parser(sub, fmt) -> None:
+    """`trussim build` and its flags."""
     build = sub.add_parser("build", help="build a structure", formatter_class=fmt)
     build.add_argument("structure", metavar="STRUCTURE", nargs="?", default=None,
                        help="built-in name or .toml/.json file (default: a-bridge-3d)")
@@ -149,6 +125,35 @@ def make_parser() -> argparse.ArgumentParser:
                        help="no progress line on stderr (one updating line on a terminal, "
                             "a line a minute otherwise)")
     _add_limit(build)
+
+
+def make_parser() -> argparse.ArgumentParser:
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    parser = _Parser(prog="trussim", description=__doc__.split("\n\n")[0],
+                     formatter_class=fmt)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sub.add_parser("structures", help="list the built-in structures", formatter_class=fmt)
+
+    show = sub.add_parser("show", help="draw a structure to a PNG", formatter_class=fmt)
+    show.add_argument("structure", metavar="STRUCTURE", help="built-in name or .toml/.json file")
+    show.add_argument("--png", required=True, metavar="FILE", help="where to write the picture")
+    _add_limit(show)
+
+    part = sub.add_parser("partition", help="equal-mass partitioning alone (Eqs. 2-7)",
+                          formatter_class=fmt)
+    part.add_argument("structure", metavar="STRUCTURE", help="built-in name or file")
+    part.add_argument("--robots", required=True,
+                      help="number of assembling robots (at most the robots limit, 50)")
+    part.add_argument("--seed", default=0, help="random seed")
+    part.add_argument("--comm-range", default=6.0, help="communication range (m)")
+    part.add_argument("--dim", type=int, choices=(2, 3), default=2,
+                      help="2: ground robots (z projected), 3: free-flying robots")
+    part.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    part.add_argument("--plot", metavar="FILE", help="write a picture like the paper's Fig. 1")
+    _add_limit(part)
+
+    _add_build_parser(sub, fmt)
     from trussim.render.commands import add_commands
 
     COMMANDS.update(add_commands(sub, fmt))
