@@ -54,7 +54,9 @@ def algorithm_row(t: float, positions: np.ndarray, assemblers, deliverers,
         "demand": demand.sum(axis=1),
         "demand_by_type": demand,
         "demand_parts": parts.sum(axis=1),
-        "removal_demand": np.array([b.removal_demand for b in told], dtype=float),
+        # (a reconfiguration's Delta M^d; a build from nothing has none to store)
+        **({"removal_demand": np.array([b.removal_demand for b in told], dtype=float)}
+           if assemblers and assemblers[0].rules.rebuilding else {}),
         "H": H,
         "centres": centres,
         "part_status": ledger.status.copy(),
