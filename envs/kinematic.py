@@ -58,7 +58,7 @@ from trussim.envs.failures import (
 )
 from trussim.envs.ledger import CARRIED, HELD, PartLedger
 from trussim.envs.runner import Interrupt
-from trussim.envs.summary import BuildFacts, EventLog, shared_summary
+from trussim.envs.summary import BuildFacts, EventLog, reconfiguration_summary, shared_summary
 from trussim.envs.trace import (
     algorithm_row,
     count_deviation,
@@ -538,12 +538,8 @@ class KinematicWorld:
 
     def _rebuild_summary(self) -> dict:
         """What a reconfiguration did with the parts (`PartLedger.reuse`) and its slots."""
-        rb, ledger = self.rebuild, self.ledger
-        return {"from": rb.source.name, "to": rb.target.name, "alpha": self.config.alpha,
-                **({} if self.config.switch_at is None else {
-                    "switch_at": self.config.switch_at, "standing_at_switch": len(rb.start)}),
-                "slots": rb.counts(), "work_required": ledger.work_total(),
-                "work_done": ledger.work_done(), **ledger.reuse()}
+        return reconfiguration_summary(self.rebuild, self.ledger, self.config.alpha,
+                                       self.config.switch_at)
 
     def progress(self) -> Progress:
         """Parts placed, construction time, pick-ups and returns: the runner's progress line

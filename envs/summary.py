@@ -83,3 +83,13 @@ def shared_summary(facts: BuildFacts, completed: bool, reason: str | None) -> di
         "max_demand_deviation_parts": worst / f.mean_part_weight,
         "max_demand_deviation_part_counts": float(f.max_count_deviation or 0.0),
     }
+
+
+def reconfiguration_summary(rb, ledger, alpha: float, switch_at: float | None = None) -> dict:
+    """summary.json's `reconfiguration`: what became what, and what was done with the parts
+    (`PartLedger.reuse`), in either world."""
+    return {"from": rb.source.name, "to": rb.target.name, "alpha": alpha,
+            **({} if switch_at is None else {
+                "switch_at": switch_at, "standing_at_switch": len(rb.start)}),
+            "slots": rb.counts(), "work_required": ledger.work_total(),
+            "work_done": ledger.work_done(), **ledger.reuse()}

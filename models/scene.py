@@ -371,11 +371,14 @@ def build_scene(
     *,
     n_spare_welds: int | None = None,
     spares: int = 0,
+    standing: Mapping[str, Pose] | None = None,
 ) -> Scene:
     """Compose and compile the site of ``truss`` with the given robot teams.
 
     ``n_spare_welds`` defaults to the number of edges (one more weld per link); ``spares``
-    extra parts of each type rest in the depot after the slots' own.
+    extra parts of each type rest in the depot after the slots' own. ``standing``: slot key
+    -> the pose its part starts at instead of its dispenser (a structure that stands at
+    reset, to be reconfigured: its welds are the world's to make before the first step).
     """
     if n_assemblers < 0 or n_deliverers < 0 or spares < 0:
         raise SceneError("robot and spare counts must be >= 0")
@@ -393,8 +396,14 @@ def build_scene(
     add_depot(spec, depot)
     hub_mesh = add_hub_mesh(spec)
     specs = part_specs(truss, spares)
+    standing = {} if standing is None else dict(standing)
+    unknown = sorted(set(standing) - {s.key for s in truss.slots})
+    if unknown:
+        raise SceneError(f"standing parts for slots {truss.name!r} does not have: "
+                         f"{', '.join(unknown[:5])}")
     for part, dispenser in zip(specs, depot.dispensers, strict=True):
-        add_part(spec.worldbody, part, dispenser.rest, part_rgba(truss, part.part_type), hub_mesh)
+        rest = standing.get(part.slot_key, dispenser.rest)
+        add_part(spec.worldbody, part, rest, part_rgba(truss, part.part_type), hub_mesh)
 
     robots = attach_robots(spec, n_assemblers, n_deliverers, [*spawn.assemblers, *spawn.deliverers])
     for names in robots.all_names:

@@ -32,6 +32,8 @@ class PhysicsConfig:
     failures: tuple[Failure, ...] = ()
     fail_random: int = 0  # this many assemblers more fail at random times (envs.failures)
     spares: int = 0  # extra parts of each type in the depot
+    #: a reconfiguration's weight of the parts to take out against those to put in (Eq. 16)
+    alpha: float = 1.0
 
     def __post_init__(self) -> None:
         if self.assemblers < 1 or self.deliverers < 1:
@@ -42,7 +44,7 @@ class PhysicsConfig:
                               f"{', '.join(POLICIES)}")
         if self.spares < 0:
             raise ConfigError(f"spares must be >= 0, got {self.spares}")
-        for name in ("max_time", "stall_time", "record_rate", "comm_range"):
+        for name in ("max_time", "stall_time", "record_rate", "comm_range", "alpha"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name} must be positive, got {getattr(self, name)}")
         if self.settle_time < 0:

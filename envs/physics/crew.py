@@ -6,16 +6,19 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import mujoco
 import numpy as np
 
 from trussim.envs.ledger import CARRIED, HELD
 from trussim.envs.physics.bodies import Goal
 from trussim.envs.physics.docking import DepotVisit, Docking
+from trussim.envs.physics.giving import Collect, Give, Giving
 from trussim.envs.physics.handover import GiveOver, Grasp, Handover
 from trussim.envs.physics.journal import Journal
 from trussim.envs.physics.navigation import Navigator
 from trussim.envs.physics.orders import Orders
 from trussim.envs.physics.placement import Placement, Placing
+from trussim.envs.physics.removal import Removal, Removing
 from trussim.envs.physics.structure import Structure
 from trussim.envs.states import StateRecorder, Switch
 from trussim.envs.trace import count_deviation, demand_deviation
@@ -31,11 +34,18 @@ class Crew:
         self.world = world
         w, params = world, world.params
         self.data = w.data
+        self.structure = Structure(w.scene, w.rules, w.ledger, w.parts, w.welds, None,
+                                   params.placement)
+        if w.start.any():  # a structure standing at reset: its welds before the recording
+            self.structure.stand_up(w.data)
+            mujoco.mj_forward(w.model, w.data)
         self.recorder = StateRecorder(w.model, w.data, params.control.substeps)
         self.journal = Journal(w.data, w.ledger, self.recorder)
+        self.structure.journal = self.journal
         self.navigator = Navigator(params, w.obstacles, w.work_band, w.senses, rng)
-        self.structure = Structure(w.scene, w.rules, w.ledger, w.parts, w.welds, self.journal,
-                                   params.placement)
+        self.removing = Removing(params, w.senses, self.structure, w.rules, w.start, w.parts,
+                                 w.ledger, w.welds, self.journal, w.model, w.data)
+        self.giving = Giving(params, w.senses, w.parts, w.ledger, w.welds, self.journal, w.data)
         self.docking = Docking(w.depot, self.navigator, w.parts, w.ledger, w.welds,
                                self.journal, w.data, params.docking)
         self.handover = Handover(params, w.senses, w.obstacles, w.outward, w.parts, w.ledger,
@@ -45,8 +55,13 @@ class Crew:
                                w.outward_yaw)
         self.orders = Orders(params, w.a_bodies, w.d_bodies, w.arms, self.navigator,
                              self.placing, self.docking, self.handover, w.depot, w.ledger,
-                             w.types, w.lane, w.outside, w.config.comm_range)
+                             w.types, w.lane, w.outside, w.config.comm_range,
+                             self.removing, self.giving)
         self.last_good = (w.data.qpos.copy(), float(w.data.time))
+
+    def retarget(self, rules) -> None:
+        """A new target given during the build: the skills judge by its rules."""
+        self.structure.rules = self.removing.rules = rules
 
     def act(self, a_cmds: list, d_cmds: list) -> None:
         """Commands to skills, then one tick of every procedure in progress (a failed
@@ -65,6 +80,8 @@ class Crew:
                 self.docking.step(body, p)
             elif isinstance(p, GiveOver):
                 self.handover.given(body, w.a_bodies[p.assembler])
+            elif isinstance(p, Collect):
+                self.giving.collected(body, w.a_bodies[p.assembler])
         for body, arm in zip(w.a_bodies, w.arms, strict=True):
             p = body.procedure
             if isinstance(p, Grasp):
@@ -76,6 +93,10 @@ class Crew:
                                           lambda skip, b=body, s=p.slot: self.orders.stand(
                                               b, s, skip))
                 w.fault = w.fault or fault
+            elif isinstance(p, Removal):
+                self.removing.step(body, p, arm)
+            elif isinstance(p, Give):
+                self.giving.step(body, p, arm, w.d_bodies[p.deliverer])
 
     def actuate(self) -> None:
         """Bases (unstuck, then driven) and arms (a bounded step to their goals): controls."""

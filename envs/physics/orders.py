@@ -25,10 +25,12 @@ from trussim.envs.physics.arm import Arm
 from trussim.envs.physics.bodies import AssemblerBody, DelivererBody, Goal
 from trussim.envs.physics.depot import Depot
 from trussim.envs.physics.docking import Docking
+from trussim.envs.physics.giving import Giving
 from trussim.envs.physics.handover import Handover
 from trussim.envs.physics.navigation import Navigator
 from trussim.envs.physics.params import PhysicsParams
 from trussim.envs.physics.placement import Placing
+from trussim.envs.physics.removal import Removing
 
 
 class Orders:
@@ -36,7 +38,7 @@ class Orders:
                  deliverers: list[DelivererBody], arms: list[Arm], navigator: Navigator,
                  placing: Placing, docking: Docking, handover: Handover, depot: Depot,
                  ledger: PartLedger, types: tuple[str, ...], lane: Box, outside,
-                 comm_range: float):
+                 comm_range: float, removing: Removing, giving: Giving):
         self.params = params
         self.assemblers = assemblers
         self.deliverers = deliverers
@@ -53,6 +55,9 @@ class Orders:
         self.outside = outside
         self.clearance = params.navigation.robot_clearance
         self.comm_range = comm_range
+        self.removing = removing
+        self.giving = giving
+        self._refused: tuple[int, int] | None = None  # (robot, slot) last refused a removal
 
     # -- where others are ----------------------------------------------------------------
     def taken(self, k: int, claims_of: list, exclude: tuple[int, ...] = ()
@@ -106,6 +111,12 @@ class Orders:
                         lambda: self.stand(body, slot, skip))
         elif c.action == "place" and held is not None and body.nav.done(base):
             self.placing.begin(body, held, int(c.target), self.nav.senses.t)
+        elif c.action == "remove" and held is None and body.nav.done(base):
+            # (a refused removal is logged once; the agent's own rule should never ask it)
+            asked = (body.k, int(c.target))
+            if self._refused != asked and not self.removing.begin(body, asked[1],
+                                                                   self.nav.senses.t):
+                self._refused = asked
         elif c.action == "follow":
             # the first coverage: after its virtual centre, to the nearest place outside the
             # structure's keep-out (keyed to a 0.25 m cell: the centre moves every tick);
@@ -138,7 +149,11 @@ class Orders:
         elif c.action == "handover" and self.handover.close(k, int(c.target)):
             i = int(c.target)
             self._hand_over(body, self.assemblers[i], assembler_commands[i], carried)
-        elif c.action in ("approach", "handover"):
+        elif (c.action == "collect" and carried is None and self.handover.close(k, int(c.target))
+              and self._collect(body, self.assemblers[int(c.target)],
+                                assembler_commands[int(c.target)])):
+            pass
+        elif c.action in ("approach", "handover", "collect"):
             # (a hand-over asked from beyond reach: the agent's goal and the assembler's
             # position agree, but it arrived at a target t next to the assembler; it goes to
             # the assembler first)
@@ -167,6 +182,18 @@ class Orders:
                             lambda: np.array([*self.clear_spot(
                                 k, self.lane.push_out(self.outside(g))), math.nan]),
                             tol=self.params.navigation.point_tol)
+
+    def _collect(self, body: DelivererBody, assembler: AssemblerBody, ac: Command) -> bool:
+        """A hand-over reversed, if both are ready: the assembler gives its part to this
+        deliverer, is not busy, and the deliverer has arrived beside it with an empty
+        cradle."""
+        part = self.ledger.held_part(assembler.index)
+        if (ac.action == "give" and body.index in (ac.target or ()) and part is not None
+                and assembler.procedure is None
+                and body.nav.done(self.nav.senses.bases[body.k])):
+            self.giving.begin(assembler, body, part, self.nav.senses.t)
+            return True
+        return False
 
     def _hand_over(self, body: DelivererBody, assembler: AssemblerBody, ac: Command,
                    carried: int | None) -> None:

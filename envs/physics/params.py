@@ -118,6 +118,23 @@ class PlacementParams:
 
 
 @dataclass(frozen=True)
+class RemovalParams:
+    """Taking a placed part out (reconfiguration) and handing it to a deliverer's cradle."""
+
+    grasp_gate: float = 0.01  # m: the hand welds a placed part only this near its grasp frame
+    grasp_tries: int = 8  # refined reaches for a placed part before another place is tried
+    #: s the hand holds the part still after the structure let it go, before the standing
+    #: parts' movement is measured (a released weld's load moves to the others in a few
+    #: steps; the structure is kept awake all this time, so sleep cannot hide a sag)
+    settle_time: float = 1.0
+    drift_limit: float = 0.001  # m: no standing part may move more than this by a removal
+    #: m between the held part and the cradle's carry site to weld it on (the depot's own
+    #: pick-up gate: a part returned from a cradle must land on its dispenser's rails)
+    cradle_gate: float = 0.01
+    give_tries: int = 8  # corrected reaches to the cradle before the assembler gives up
+
+
+@dataclass(frozen=True)
 class IKParams:
     joint_rate: float = 1.5  # rad/s: arm joint targets move at most this fast
     lift_rate: float = 0.4  # m/s
@@ -139,10 +156,11 @@ class PhysicsParams:
     handover: HandoverParams = field(default_factory=HandoverParams)
     placement: PlacementParams = field(default_factory=PlacementParams)
     ik: IKParams = field(default_factory=IKParams)
+    removal: RemovalParams = field(default_factory=RemovalParams)
 
     def __post_init__(self) -> None:
         for group in (self.control, self.sensing, self.navigation, self.docking,
-                      self.handover, self.placement, self.ik):
+                      self.handover, self.placement, self.ik, self.removal):
             for name, value in vars(group).items():
                 if isinstance(value, (tuple, bool)):  # angles and shifts: any sign; switches
                     continue

@@ -13,7 +13,7 @@ import numpy as np
 
 from trussim.envs.coverage_run import CoverageRun
 from trussim.envs.failures import failure_summary
-from trussim.envs.summary import BuildFacts, shared_summary
+from trussim.envs.summary import BuildFacts, reconfiguration_summary, shared_summary
 from trussim.envs.trace import algorithm_row, trace_arrays
 from trussim.envs.world import GO_ON, Step
 from trussim.models.scene import Scene
@@ -54,7 +54,7 @@ class BuildEnd:
         self.prev_parts: np.ndarray | None = None
         self.max_part_speed = 0.0
         self.finished_at: float | None = None
-        self.settle_start: np.ndarray | None = None  # every part's position settle_delay
+        self.settle_start: np.ndarray | None = None  # the standing parts' positions settle_delay
         #                                              after the last placement
 
     def _row(self, data: mujoco.MjData) -> dict:
@@ -102,11 +102,13 @@ class BuildEnd:
             reason = f"max-time: {cfg.max_time} s of simulated time reached"
         if reason is not None:
             return Step(True, reason)
-        if w.ledger.all_placed() and self.finished_at is None:
+        if w.ledger.all_placed() and self.finished_at is None and w.pending is None:
             self.finished_at = now
         if (self.finished_at is not None and self.settle_start is None
                 and now - self.finished_at >= w.params.placement.settle_delay):
-            self.settle_start = w.parts.positions()
+            # (the structure's parts: one just returned to the depot may still roll)
+            self.settled = w.parts.bodies[np.flatnonzero(w.ledger.slot != -1)]
+            self.settle_start = w.data.xpos[self.settled].copy()
         if self.finished_at is not None and now - self.finished_at >= cfg.settle_time:
             return Step(True, None)
         return GO_ON
@@ -123,7 +125,7 @@ class BuildEnd:
         final_pose, max_pos_err, max_ang_err = w.crew.structure.final_pose(report)
         settle_move = None
         if self.settle_start is not None:
-            end = report.xpos[w.parts.bodies]
+            end = report.xpos[self.settled]
             settle_move = float(np.linalg.norm(end - self.settle_start, axis=1).max())
         summary = self._summary(reason, report, max_pos_err, max_ang_err, settle_move, tick)
         timing = {"wall_s": wall, "steps_per_s": summary["physics_steps"] / max(wall, 1e-9),
@@ -174,7 +176,22 @@ class BuildEnd:
             **failure_summary(w.failures, self.rows, {i: at for i, at in w.failing.items()
                                                       if i < cfg.assemblers},
                               cfg.assemblers, w.ledger.spares),
+            **({} if w.rebuild is None else {"reconfiguration": self._rebuild_summary()}),
         }
+
+    def _rebuild_summary(self) -> dict:
+        """A reconfiguration's parts, and how far its removals moved what stood."""
+        w = self.world
+        removal = w.crew.removing.tally
+        drifts = removal.drifts
+        return {**reconfiguration_summary(w.rebuild, w.ledger, w.config.alpha),
+                **({} if w.first_build_time is None else {
+                    "built_first": True, "first_build_time": round(w.first_build_time, 6)}),
+                "removals": len(drifts),
+                "max_removal_drift_mm": round(1e3 * max(drifts, default=0.0), 4),
+                "removals_over_drift_limit": sum(
+                    d > w.params.removal.drift_limit for d in drifts),
+                "asleep_at_drift_check": removal.asleep, "removals_refused": removal.refused}
 
 
 def owners(m: mujoco.MjModel, scene: Scene, slot_keys: list[str]

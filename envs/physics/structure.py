@@ -27,7 +27,7 @@ class Structure:
     """The placed parts and the welds that hold them."""
 
     def __init__(self, scene: Scene, rules: BuildRules, ledger: PartLedger, parts: PartBodies,
-                 welds: WeldPool, journal: Journal, params: PlacementParams):
+                 welds: WeldPool, journal: Journal | None, params: PlacementParams):
         self.scene = scene
         self.model = scene.model
         self.truss = scene.truss
@@ -61,12 +61,15 @@ class Structure:
         orientation it had when it was welded, a link the designed axis with its own roll."""
         return self._welded[slot]
 
-    def weld_in(self, part: int, slot: int, data: mujoco.MjData) -> None:
+    def weld_in(self, part: int, slot: int, data: mujoco.MjData,
+                placed: np.ndarray | None = None, record: bool = True) -> None:
         """Weld the part at its designed pose to each placed neighbour (and the world if it
         is a grounded hub), its own pool weld first, spares for the rest; then bases collide
-        with it."""
+        with it. `placed` (per slot) stands for the ledger's placed slots while a standing
+        structure is welded up at reset (`stand_up`)."""
         truss = self.truss
         s = truss.slots[slot]
+        placed = self.ledger.slot_placed if placed is None else placed
         key = s.key
         designed = self.scene.designed_pose(key)
         body = self.parts.body(part)
@@ -81,12 +84,12 @@ class Structure:
             if s.nodes[0] in truss.grounded:
                 partners.append((0, Pose(np.zeros(3))))
             for e in self.rules.node_links[s.nodes[0]]:
-                if self.ledger.slot_placed[e]:
+                if placed[e]:
                     partners.append((self._occupant(e), self._welded[e]))
         else:
             for n in s.nodes:
                 hub = self.rules.node_slot[n]
-                if self.ledger.slot_placed[hub]:
+                if placed[hub]:
                     partners.append((self._occupant(hub), self._welded[hub]))
         for k, (other, other_pose) in enumerate(partners):
             rel = designed.relative_to(other_pose)
@@ -96,7 +99,38 @@ class Structure:
                                     "few spare welds)")
             eq = self.parts.own_welds[part] if k == 0 else self.spare.pop()
             self.welds.attach_designed(data, other, body, rel.pos, rel.quat, eq_id=eq)
-            self.journal.weld(Switch.STRUCTURE, eq)
+            if record:
+                self.journal.weld(Switch.STRUCTURE, eq)
+
+    def stand_up(self, data: mujoco.MjData) -> None:
+        """The structure standing at reset (a reconfiguration's start), welded as if its
+        parts had been placed slot by slot, and solid for bases: before the first step,
+        so the run's recorded model and initial state hold it (nothing is journaled)."""
+        so_far = np.zeros_like(self.ledger.slot_placed)
+        for slot in np.flatnonzero(self.ledger.slot_placed):
+            part = self.part_in(int(slot))
+            self.weld_in(part, int(slot), data, placed=so_far, record=False)
+            so_far[slot] = True
+            self.model.geom_conaffinity[self.parts.geoms[part]] = BIT_GROUND | BIT_ROBOT
+
+    def release(self, part: int, slot: int, data: mujoco.MjData) -> list[int]:
+        """Every structure weld that holds `part` (its own, spares, its neighbours' welds to
+        it) switched off, spares back in the pool; it stops being an obstacle for bases.
+        Only the hand's weld may hold it after this: the caller has made that one first."""
+        body = self.parts.body(part)
+        structural = set(self.parts.own_welds) | set(self.scene.welds.spares)
+        released = [eq for eq in self.welds.welds_of(data, body) if eq in structural]
+        spares = set(self.scene.welds.spares)
+        for eq in released:
+            self.welds.release(data, eq)
+            self.journal.weld(Switch.RELEASE, eq)
+            if eq in spares:
+                self.spare.append(eq)
+        del self._welded[slot]
+        geom = self.parts.geoms[part]
+        self.model.geom_conaffinity[geom] = BIT_GROUND  # (a part in transit: see contacts)
+        self.journal.solidify(geom)
+        return released
 
     def solidify(self, part: int) -> None:
         """A placed part becomes an obstacle for robot bases."""
@@ -104,9 +138,12 @@ class Structure:
         self.model.geom_conaffinity[geom] = BIT_GROUND | BIT_ROBOT
         self.journal.solidify(geom)
 
+    def part_in(self, slot: int) -> int:
+        """The part standing in `slot`."""
+        return int(np.flatnonzero(self.ledger.slot == slot)[0])
+
     def _occupant(self, slot: int) -> int:
-        part = int(np.flatnonzero(self.ledger.slot == slot)[0])
-        return self.parts.body(part)
+        return self.parts.body(self.part_in(slot))
 
     def final_pose(self, data: mujoco.MjData) -> tuple[dict, float, float]:
         """final_pose.json's entries from `data`, and the largest position (m) and angle
@@ -114,6 +151,8 @@ class Structure:
         out = {}
         max_pos = max_ang = 0.0
         for k, s in enumerate(self.truss.slots):
+            if not self.ledger.goal[k]:  # (a reconfiguration: a slot of the old structure)
+                continue
             designed = self.scene.designed_pose(s.key)
             entry = {"designed_position": designed.pos.tolist(),
                      "designed_quaternion": designed.quat.tolist(), "placed": False,

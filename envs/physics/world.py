@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 
 import mujoco
 import numpy as np
@@ -29,6 +29,7 @@ from trussim.controllers.messages import (
     DelivererObservation,
 )
 from trussim.controllers.navigation import Box
+from trussim.controllers.rebuild import RebuildPlan
 from trussim.controllers.reveal import RevealedDensity, remember_starts
 from trussim.envs import runner
 from trussim.envs.coverage_run import CoverageRun, FirstCoverage, unsettled_reason
@@ -50,6 +51,8 @@ from trussim.envs.welds import WeldPool
 from trussim.envs.world import GO_ON, Progress, Quantity, Step, Team
 from trussim.errors import ConfigError
 from trussim.models.density import target_density
+from trussim.models.parts import Pose, designed_pose
+from trussim.models.reconfig import Reconfiguration
 from trussim.models.robots import ASSEMBLER, BASE_RADIUS
 from trussim.models.scene import build_scene
 from trussim.models.truss import Truss
@@ -68,30 +71,65 @@ class PhysicsWorld:
     livelock_time = 900.0
 
     def __init__(self, truss: Truss, config: PhysicsConfig, rng: np.random.Generator,
-                 progress=None):
+                 progress=None, *, rebuild: Reconfiguration | None = None,
+                 standing: Mapping[str, Pose] | None = None, build_first: bool = False):
+        """`rebuild`: a reconfiguration of its `source` into its `target` (Sec. IV-C);
+        `truss` is then its union. The source stands at reset, its parts at `standing` (a
+        finished run's final poses, by slot key; by default their designed poses), or with
+        `build_first` the robots build it from nothing first and are given the target once
+        it stands, in the same run."""
+        if rebuild is not None and truss is not rebuild.union:
+            raise ConfigError("a reconfiguration is built over its union truss")
+        if (standing is not None or build_first) and rebuild is None:
+            raise ConfigError("standing parts and build_first are for a reconfiguration "
+                              "(rebuild=...)")
+        if standing is not None and build_first:
+            raise ConfigError("a structure built first stands where it is built: no "
+                              "standing poses with build_first")
         self.truss = truss
         self.config = config
         self.params = config.params
         self.rng = rng
         self.on_progress = progress  # fraction placed, 0..1, now and then
-        self.density = target_density(truss, 2)
+        #: the reconfiguration under way, and one whose source is being built first
+        self.rebuild, self.pending = (None, rebuild) if build_first else (rebuild, None)
+        self.first_build_time: float | None = None  # when the source stood (build_first)
+        start = frozenset() if self.rebuild is None else rebuild.start
+        goal = (rebuild.source_slots if build_first else None if rebuild is None
+                else rebuild.goal)
+        self.density = (target_density(truss, 2) if rebuild is None
+                        else rebuild.source_density(2) if build_first
+                        else rebuild.difference_density(2, config.alpha))
+        #: per slot: it stood when the reconfiguration began
+        self.start = np.zeros(len(truss.slots), dtype=bool)
+        self.start[list(start)] = True
         # one coverage tick per decision (Eq. 7 is held for a decision period)
         self.coverage = EqualMassCoverage(self.density, config.assemblers, CoverageParams(
             dt=self.params.control.decide_period,
             feed_forward=self.params.control.feed_forward))
-        self.rules = BuildRules(truss, "grounded" if config.order == "auto" else config.order)
+        self.rules = BuildRules(truss, "grounded" if config.order == "auto" else config.order,
+                                start=start, removed=start - (goal or frozenset()),
+                                goal=goal)
+        if rebuild is not None and self.rules.reveals:
+            raise ConfigError("--order connected (construction in order) is for a build from "
+                              "nothing; a reconfiguration starts from a standing structure: "
+                              "use --order grounded or auto")
+        #: what a deliverer knows of a reconfiguration's slots
+        self.plan = None if self.rebuild is None else RebuildPlan(
+            self.density, self.rules.addable, self.rules.removal, self.rules.type_of)
         #: construction in order: the robots partition by the revealed density (Sec. IV-B)
         self.reveal = (RevealedDensity(self.density, self.rules, self.params.control.reveal_time)
                        if self.rules.reveals else None)
         self._starts: dict[int, float] = {}  # slot: when its assembly began (the measure)
         self.types = truss.part_types
+        standing = self._standing(standing, start)
         self.scene = build_scene(truss, config.assemblers, config.deliverers,
-                                 spares=config.spares)
+                                 spares=config.spares, standing=standing)
         self.model = self.scene.model
         filter_contacts(self.model, self.scene)
         self.data = self.scene.make_data()
         self.welds = WeldPool(self.model, self.scene.welds.all)
-        self.ledger = PartLedger(truss, self.types, config.spares)
+        self.ledger = PartLedger(truss, self.types, config.spares, start=start, goal=goal)
         self.parts = PartBodies(self.scene, self.data)
         self.depot = Depot(self.scene.depot, self.ledger, self.parts.slot_keys,
                            self.params.docking)
@@ -119,6 +157,22 @@ class PhysicsWorld:
         self.short: str | None = None  # why the structure can no longer be finished
         for f in config.failures:
             self.fail_robot(f.robot, f.at)
+
+    def _standing(self, standing: Mapping[str, Pose] | None, start: frozenset[int]
+                  ) -> dict[str, Pose] | None:
+        """The poses of the parts standing at reset: as given (every start slot's), or
+        their designed poses."""
+        truss = self.truss
+        if standing is None:
+            return {truss.slots[k].key: designed_pose(truss, truss.slots[k])
+                    for k in sorted(start)} or None
+        want = {truss.slots[k].key for k in start}
+        if set(standing) != want:
+            odd = sorted(set(standing) ^ want)
+            raise ConfigError(f"the standing parts must be the {len(want)} of "
+                              f"{self.rebuild.source.name!r}, got {len(standing)} "
+                              f"(differing: {', '.join(odd[:5])})")
+        return dict(standing)
 
     # -- the build -------------------------------------------------------------------------
     def run(self, *, interrupt: Interrupt | None = None,
@@ -148,7 +202,7 @@ class PhysicsWorld:
         self.first = FirstCoverage(self.params.control.decide_period)
         self.deliverer_agents = [DelivererAgent(j, self.density, self.types, self.depot.point,
                                                 cfg.policy, seeds[j], cfg.max_retries,
-                                                reveal=self.reveal)
+                                                reveal=self.reveal, rebuild=self.plan)
                                  for j in range(nd)]
         self.a_bodies = [AssemblerBody(r, i, self._base(r), Stuck(0.0, self._base(r)[:2]),
                                        weld=r.weld_id) for i, r in enumerate(sc.assemblers)]
@@ -314,8 +368,10 @@ class PhysicsWorld:
             out.append(AssemblerObservation(
                 id=i, time=t, position=self.a_xy[i].copy(), goal=body.goal, arrived=arrived,
                 held=self.ledger.held_type(i), received_from=body.received_from,
-                placed_slot=body.placed_slot, inbox=tuple(body.inbox), heard=tuple(near)))
+                placed_slot=body.placed_slot, inbox=tuple(body.inbox), heard=tuple(near),
+                removed_slot=body.removed_slot, given_to=body.given_to))
             body.inbox, body.received_from, body.placed_slot = [], None, None
+            body.removed_slot = body.given_to = None
         return out
 
     def _command_assemblers(self, cmds: list[Command | None]) -> None:
@@ -372,6 +428,10 @@ class PhysicsWorld:
                 note_detections(self.failures, self.assembler_agents,
                                 lambda k: k not in self.failed, round(self.senses.t, 6))
         self.crew.act(self.a_cmds, self.d_cmds)
+        if (self.pending is not None and self.ledger.all_placed()
+                and all(b.placed_slot is None for b in self.a_bodies)):
+            # (once the agents have heard of the source's last placement: it is old work)
+            self._give_new_target()
         self.crew.actuate()
         self.end.record(self.tick)
         self.crew.last_good = (self.data.qpos.copy(), float(self.data.time))
@@ -386,13 +446,43 @@ class PhysicsWorld:
                               "s): no robot is left to build")
         return self.end.check(self.tick)
 
+    def _give_new_target(self) -> None:
+        """The source stands (build_first): every live robot is given the target, and the
+        build goes on as the reconfiguration of what stands into it."""
+        cfg = self.config
+        standing = frozenset(np.flatnonzero(self.ledger.slot_placed).tolist())
+        rb = self.pending.at(standing)
+        self.pending, self.rebuild = None, rb
+        self.first_build_time = float(self.data.time)
+        self.density = rb.difference_density(2, cfg.alpha)
+        self.coverage = EqualMassCoverage(self.density, cfg.assemblers, self.coverage.params)
+        self.rules = BuildRules(self.truss, self.rules.order, start=standing,
+                                removed=standing - rb.goal, goal=rb.goal)
+        self.start[:] = False
+        self.start[list(standing)] = True
+        self.ledger.retarget(rb.goal)
+        self.plan = RebuildPlan(self.density, self.rules.addable, self.rules.removal,
+                                self.rules.type_of)
+        self.crew.retarget(self.rules)
+        t = self.senses.t
+        for i, agent in enumerate(self.assembler_agents):
+            if i not in self.failed and i not in self.quiet:
+                agent.retarget(self.rules, self.coverage)
+                self.broadcasts[i] = agent.broadcast(self.a_xy[i], t)
+        na = cfg.assemblers
+        for j, agent in enumerate(self.deliverer_agents):
+            if na + j not in self.failed:
+                agent.retarget(self.density, self.plan)
+        self.crew.journal.event("new_target", target=rb.target.name, standing=len(standing))
+
     def restanding(self, body) -> bool:
         p = body.procedure
         return isinstance(p, Placement) and p.stage is PlaceStage.RESTAND
 
     def progress(self) -> Progress:
         log = self.crew.journal.log
-        return Progress(self.ledger.placed_count(), self.ledger.total, float(self.data.time),
+        # (slots filled, and in a reconfiguration emptied: a plain build's placed parts)
+        return Progress(self.ledger.work_done(), self.ledger.work_total(), float(self.data.time),
                         log.count("pickup"), log.count("return"))
 
     def health(self) -> Iterator[Quantity]:
