@@ -39,6 +39,7 @@ from trussim.paths import check_output_file
 
 if TYPE_CHECKING:
     from trussim.envs.physics import PhysicsConfig, PhysicsParams
+    from trussim.models.parts import Pose
 
 WORLDS = ("kinematic", "physics")
 DEFAULT_STRUCTURE = "a-bridge-3d"
@@ -119,6 +120,9 @@ class BuildPlan:
     out: Path | None
     rebuild: Reconfiguration | None = None  # `rebuild_from` given: what becomes what
     switch: Reconfiguration | None = None  # `switch_to` given: the target given mid-build
+    #: physics: the poses of the parts standing at reset (from a finished physics run) ...
+    standing: Mapping[str, Pose] | None = None
+    build_first: bool = False  # ... or the source is built from nothing first, in this run
 
 
 def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
@@ -138,9 +142,11 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
     output folder), so that bad input is refused before any work: nothing is written."""
     limits = make_limits(limits)
     world = str(checks.choice("--world", world, WORLDS))
-    if (rebuild_from is not None or switch_to is not None) and world == "physics":
-        raise ConfigError("--from / --to (reconfiguration) is built in the kinematic world "
-                          "only so far: use --world kinematic")
+    if switch_to is not None and world == "physics":
+        raise ConfigError("--switch-at (a new target during the build) is built in the "
+                          "kinematic world only so far: use --world kinematic, or in the "
+                          "physics world --from STRUCTURE --to STRUCTURE (the first is built, "
+                          "then reconfigured)")
     if (switch_to is None) != (switch_at is None) or (switch_to and rebuild_from):
         raise ConfigError("a new target during a build is STRUCTURE --to STRUCTURE "
                           "--switch-at SECONDS (without --from)")
@@ -208,8 +214,50 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
     if world == "physics" and config.assemblers > len(truss.slots):
         raise ConfigError(f"--assemblers {config.assemblers}: more assemblers than the "
                           f"{len(truss.slots)} parts of {truss.name!r} in the physics world")
+    standing = None
+    if world == "physics" and rebuild is not None:
+        standing = _standing_poses(rebuild_from, rebuild, limits)
     return BuildPlan(truss, world, seed, config, None if out is None else check_out_dir(out),
-                     rebuild, switch)
+                     rebuild, switch, standing, rebuild is not None and standing is None
+                     and world == "physics")
+
+
+def _where(position) -> tuple[int, ...]:
+    """A designed position to 0.1 mm, as a key."""
+    return tuple(round(1e4 * float(v)) for v in position)
+
+
+def _standing_poses(spec: str | os.PathLike | Truss, rb: Reconfiguration, limits: Limits
+                    ) -> dict[str, Pose] | None:
+    """A physics reconfiguration from a finished physics run: where its parts ended up, by
+    the union's slot keys (None: a structure, which the run builds first)."""
+    if isinstance(spec, Truss) or not Path(spec).is_dir():
+        return None
+    from trussim.envs.final_pose import FILE, read_final_pose
+    from trussim.models.parts import Pose, designed_pose
+    from trussim.render.commands import check_run_input
+    from trussim.render.runs import open_run
+
+    run = open_run(check_run_input(spec, limits))
+    if run.info.get("world") != "physics":
+        raise ConfigError(f"--from {spec}: a {run.info.get('world')} run holds no poses of "
+                          "parts; a physics reconfiguration starts from a finished physics "
+                          "run, or from a structure (which it builds first)")
+    # (a run that was itself a reconfiguration keys its slots by its own union: parts are
+    # matched to the source's slots by where they were designed to stand, and their type)
+    placed = {(_where(e["designed_position"]), e["type"]): e
+              for e in read_final_pose(Path(spec) / FILE).values()
+              if isinstance(e, dict) and e.get("placed")}
+    union = {tuple(sorted(s.nodes)): s.key for s in rb.union.slots}
+    out = {}
+    for slot in rb.source.slots:
+        entry = placed.get((_where(designed_pose(rb.source, slot).pos), slot.part_type))
+        if entry is None:
+            raise ConfigError(f"--from {spec}: {FILE} has no placed part for {slot.key} of "
+                              f"{rb.source.name!r}")
+        out[union[tuple(sorted(slot.nodes))]] = Pose(np.asarray(entry["position"], float),
+                                                     np.asarray(entry["quaternion"], float))
+    return out
 
 
 def _rebuild_source(spec: str | os.PathLike | Truss, limits: Limits) -> Truss:
@@ -297,8 +345,7 @@ def run_build(plan: BuildPlan, progress: Callable[[float], None] | None = None, 
     fraction placed now and then, `report` each :class:`Progress` the runner sees."""
     truss, seed, config, out = plan.truss, plan.seed, plan.config, plan.out
     if plan.world == "physics":
-        return _build_physics(truss, config, seed=seed, out=out, progress=progress,
-                              report=report, interrupt=interrupt)
+        return _build_physics(plan, progress=progress, report=report, interrupt=interrupt)
     result = KinematicWorld(truss, config, np.random.default_rng(seed), rebuild=plan.rebuild,
                             switch=plan.switch).run(interrupt=interrupt, progress=report)
     summary = dict(result.summary, seed=seed)
@@ -333,8 +380,7 @@ def _write_run(out, truss: Truss, world: str, seed: int, config, summary: dict, 
     write_run_folder(out, fill)
 
 
-def _build_physics(truss: Truss, config: PhysicsConfig, *, seed: int,
-                   out: str | os.PathLike | None, progress,
+def _build_physics(plan: BuildPlan, *, progress,
                    report: Callable[[Progress], None] | None = None,
                    interrupt: Interrupt | None = None) -> dict:
     # physics-only modules are imported here, not at the top: a kinematic build does without
@@ -343,9 +389,11 @@ def _build_physics(truss: Truss, config: PhysicsConfig, *, seed: int,
     from trussim.envs.states import write_states
     from trussim.models.robots import TIMESTEP
 
+    truss, config, seed, out, rb = plan.truss, plan.config, plan.seed, plan.out, plan.rebuild
     if out is not None:
         check_out_dir(out)
-    world = PhysicsWorld(truss, config, np.random.default_rng(seed), progress=progress)
+    world = PhysicsWorld(truss, config, np.random.default_rng(seed), progress=progress,
+                         rebuild=rb, standing=plan.standing, build_first=plan.build_first)
     if report is not None and progress is not None:
         fraction = progress
 
@@ -362,10 +410,13 @@ def _build_physics(truss: Truss, config: PhysicsConfig, *, seed: int,
             write_states(result.states, folder / "states.npz")
             (folder / "scene.mjb").write_bytes(result.scene_mjb)
 
+        again = None if rb is None else {"reconfiguration": {
+            "from": rb.source.to_dict(), "to": rb.target.to_dict(), "switch_at": None,
+            "built_first": plan.build_first}}
         _write_run(out, truss, "physics", seed, config, summary, result,
                    extra={"states_rate_hz": config.record_rate,
                           "control_rate_hz": 1.0 / config.params.control.dt,
-                          "physics_dt": TIMESTEP}, more=physics_files)
+                          "physics_dt": TIMESTEP, **(again or {})}, more=physics_files)
     if progress is not None:
         progress(1.0)
     return summary

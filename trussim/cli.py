@@ -69,8 +69,9 @@ def _add_build_parser(sub, fmt) -> None:
     build.add_argument("--from", dest="rebuild_from", metavar="STRUCTURE|RUN_DIR",
                        default=None,
                        help="reconfiguration (Sec. IV-C): this structure, or the one a finished "
-                            "run folder built, stands at the start and becomes --to; kinematic "
-                            "world")
+                            "run folder built, stands at the start and becomes --to (physics: "
+                            "a structure is built first, in the same run; a physics run "
+                            "folder's parts stand where that run left them)")
     build.add_argument("--to", metavar="STRUCTURE", default=None,
                        help="the structure a reconfiguration builds (with --from, or with "
                             "--switch-at: given during the build of STRUCTURE)")
