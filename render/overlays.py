@@ -30,6 +30,8 @@ from trussim.render.style import (
     GHOST_LINE_RGBA,
     GHOST_RGBA,
     HELD_RGBA,
+    RELEASED_RGBA,
+    REMOVE_RGBA,
     region_rgba,
     rgba,
     state_colour,
@@ -251,3 +253,23 @@ def draw_carried(sink: GeomSink, layout: PartLayout, data: mujoco.MjData,
             sink.connector(G.mjGEOM_CAPSULE, 3.0 * LINK_RADIUS, p - h, p + h, colour)
         else:
             sink.add(G.mjGEOM_SPHERE, [2.0 * HUB_RADIUS, 0.0, 0.0], p, EYE, colour)
+
+
+def draw_removals(sink: GeomSink, layout: PartLayout, data: mujoco.MjData, to_remove: np.ndarray,
+                  built: np.ndarray, released: list[int]) -> None:
+    """A reconfiguration: a halo in the removal colour around each part still standing in a
+    slot to empty, and a mark at each weld a removal has just released (`released`: slots
+    emptied in the last RELEASED_SHOW seconds)."""
+    for k in np.flatnonzero(to_remove & built):
+        p = layout.slot_pos[k]
+        if layout.is_link[k]:
+            h = layout.half[k] * layout.slot_axis[k]
+            sink.connector(G.mjGEOM_CAPSULE, 3.0 * LINK_RADIUS, p - h, p + h, REMOVE_RGBA)
+        else:
+            sink.add(G.mjGEOM_SPHERE, [2.0 * HUB_RADIUS, 0.0, 0.0], p, EYE, REMOVE_RGBA)
+    for k in released:
+        p = layout.slot_pos[k]
+        ends = ([p - layout.half[k] * layout.slot_axis[k], p + layout.half[k] * layout.slot_axis[k]]
+                if layout.is_link[k] else [p])
+        for q in ends:
+            sink.add(G.mjGEOM_SPHERE, [0.8 * HUB_RADIUS, 0.0, 0.0], q, EYE, RELEASED_RGBA)

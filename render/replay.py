@@ -33,15 +33,16 @@ from trussim.render.overlays import (
     draw_carried,
     draw_ghosts,
     draw_regions,
+    draw_removals,
     draw_robots,
     part_layout,
     robot_marks,
 )
 from trussim.render.runs import Run
-from trussim.render.style import FAILED_CODE, legend_entries
+from trussim.render.style import FAILED_CODE, RELEASED_SHOW, legend_entries
 
 QUALITIES = ("fast", "high")
-LAYERS = frozenset({"regions", "robots", "ghosts", "carried"})
+LAYERS = frozenset({"regions", "robots", "ghosts", "carried", "removals"})
 CAMERA_PRESETS = ("overview", "orbit", "top", "follow:<robot>")
 ORBIT_PERIOD = 24.0
 """Video seconds per turn of the orbit camera."""
@@ -146,6 +147,7 @@ class PhysicsReplay:
                          or (len(truss.slots) if truss is not None else 0)
                          or (0 if states.part_status is None else states.part_status.shape[1]))
         self.bounds = self._region_bounds(truss)
+        self._reconfiguration(run)
         #: robot state column -> when it failed (the run's summary)
         columns = {f"{mk.kind}{mk.index}": mk.column for mk in self.marks}
         self.failed_at = {columns[f["robot"]]: float(f["at"])
@@ -156,6 +158,26 @@ class PhysicsReplay:
         self._top: tuple[np.ndarray, float] | None = None
         self._cells_key: bytes | None = None
         self._cells: list[np.ndarray] = []
+
+    def _reconfiguration(self, run: Run) -> None:
+        """A reconfiguration run: the slots of the structure to build (the only ghosts),
+        those to empty, and when each was emptied (events.jsonl's removals)."""
+        rb = run.reconfiguration if self.layout is not None else None
+        self.goal = self.to_remove = None
+        self.removals: list[tuple[float, int]] = []
+        if rb is None or len(rb.union.slots) != len(self.layout.slot_pos):
+            return
+        self.goal = np.zeros(len(rb.union.slots), dtype=bool)
+        self.goal[list(rb.goal)] = True
+        self.to_remove = self.goal.copy()
+        self.to_remove[:] = False
+        self.to_remove[list(rb.start - rb.goal)] = True
+        index = {s.key: k for k, s in enumerate(rb.union.slots)}
+        self.removals = [(float(e["t"]), index[e["slot"]]) for e in run.events()
+                         if e.get("event") == "removed" and e.get("slot") in index]
+        #: a source built first in the run: its parts are to come out only once it stands
+        self.removing_from = float((run.summary.get("reconfiguration") or {}).get(
+            "first_build_time") or 0.0)
 
     # -- checks ------------------------------------------------------------------------
 
@@ -245,9 +267,16 @@ class PhysicsReplay:
             codes = None if st.robot_states is None else self._codes(st.robot_states[i],
                                                                       float(st.t[i]))
             draw_robots(sink, self.data, self.marks, codes)
+        built = None if self.layout is None else built_slots(self.layout, self.data)
         if self.layout is not None and "ghosts" in on:
-            draw_ghosts(sink, self.layout, built_slots(self.layout, self.data),
+            # (a reconfiguration's ghosts are the structure it builds, not the old one)
+            draw_ghosts(sink, self.layout, built if self.goal is None else built | ~self.goal,
                         line_width=max(1.0, self.size[1] / 320))
+        if self.to_remove is not None and "removals" in on and tau >= self.removing_from:
+            left = self.to_remove.copy()  # (a part in a hand still near its slot is out)
+            left[[k for t, k in self.removals if t <= tau]] = False
+            draw_removals(sink, self.layout, self.data, left, built,
+                          [k for t, k in self.removals if t <= tau < t + RELEASED_SHOW])
         if self.layout is not None and "carried" in on:
             draw_carried(sink, self.layout, self.data,
                          None if st.part_status is None else st.part_status[i])
@@ -333,6 +362,10 @@ class PhysicsReplay:
 
     def caption_text(self, tau: float, i: int) -> str:
         placed = int(self.states.parts_placed[i])
+        if self.to_remove is not None:  # (a reconfiguration: what stands, what came out)
+            out = sum(t <= tau for t, _ in self.removals)
+            return (f"{self.run.name}   t = {tau:.1f} s   standing {placed}, "
+                    f"taken out {out}/{int(self.to_remove.sum())}")
         return f"{self.run.name}   t = {tau:.1f} s   parts placed {placed}/{self.total}"
 
     def frame(self, tau: float, video_time: float = 0.0) -> np.ndarray:

@@ -48,6 +48,13 @@ CARRIED_RGBA = (1.0, 0.85, 0.1, 0.45)
 """Halo around a part on a deliverer's cradle (ledger status 1)."""
 HELD_RGBA = (1.0, 0.2, 0.85, 0.45)
 """Halo around a part in an assembler's hand (ledger status 2)."""
+REMOVE_HEX = "#c0392b"
+"""A part still to come out of the structure (reconfiguration), in every picture."""
+REMOVE_RGBA = (0.75, 0.22, 0.17, 0.55)
+"""... as a video's halo around that part."""
+RELEASED_RGBA = (1.0, 0.55, 0.0, 0.9)
+"""A structure weld just released by a removal (shown for `RELEASED_SHOW` s)."""
+RELEASED_SHOW = 3.0
 
 _ASSEMBLER_BY_CODE = {code: state for state, code in ASSEMBLER_CODES.items()}
 _DELIVERER_BY_CODE = {code: state for state, code in DELIVERER_CODES.items()}

@@ -46,10 +46,10 @@ from trussim.render.figures import (
 )
 from trussim.render.interp import earlier_index, lerp_rows
 from trussim.render.runs import PLACED, Run, open_run
-from trussim.render.style import FAILED_CODE, legend_entries, state_colour
+from trussim.render.style import FAILED_CODE, REMOVE_HEX, legend_entries, state_colour
 
 BUILT, TODO = "#1b1b1b", "#8a8a8a"
-REMOVE = "#c0392b"  # a part still to come out (reconfiguration)
+REMOVE = REMOVE_HEX  # a part still to come out (reconfiguration)
 A_IDLE = ASSEMBLER_CODES[AssemblerState.IDLE]
 D_IDLE = DELIVERER_CODES[DelivererState.IDLE]
 

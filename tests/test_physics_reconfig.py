@@ -23,6 +23,9 @@ from trussim.envs.welds import placement_gate
 from trussim.models.parts import Pose
 from trussim.models.reconfig import SlotKind, reconfiguration
 from trussim.models.truss import load_structure
+from trussim.render.replay import PhysicsReplay
+from trussim.render.runs import open_run
+from trussim.render.style import RELEASED_RGBA, REMOVE_RGBA
 
 DATA = Path(__file__).resolve().parent / "data"
 PORTAL, PORTAL_B = DATA / "portal.toml", DATA / "portal-b.toml"
@@ -197,6 +200,7 @@ def test_physics_reconfiguration_from_a_structure_and_from_a_run(tmp_path, capsy
     assert s["max_position_error_mm"] <= 5.0
     info = json.loads((first / "run.json").read_text())
     assert info["reconfiguration"]["built_first"] is True
+    _check_removals_drawn(first, r["first_build_time"])
     capsys.readouterr()
     back = tmp_path / "a"
     assert main(["build", "--from", str(first), "--to", str(PORTAL), "--world", "physics",
@@ -209,6 +213,30 @@ def test_physics_reconfiguration_from_a_structure_and_from_a_run(tmp_path, capsy
     assert r["max_removal_drift_mm"] <= 1.0
     pose = json.loads((back / "final_pose.json").read_text())
     assert len(pose) == 29 and all(e["placed"] for e in pose.values())
+
+
+def _halos(replay, tau: float) -> tuple[int, int]:
+    """How many removal halos and released-weld marks the video draws at tau."""
+    i = replay.apply(tau)
+    scene = mujoco.MjvScene(replay.model, maxgeom=4000)
+    replay.decorate(scene, tau, i)
+    colours = [tuple(np.round(scene.geoms[g].rgba, 3)) for g in range(scene.ngeom)]
+    return (colours.count(tuple(np.round(np.float32(REMOVE_RGBA), 3))),
+            colours.count(tuple(np.round(np.float32(RELEASED_RGBA), 3))))
+
+
+def _check_removals_drawn(folder: Path, switch_at: float) -> None:
+    """The video shows the parts to come out in their colour once the portal stands, the
+    welds each removal released for a moment, and nothing of either at the end."""
+    run = open_run(folder)
+    replay = PhysicsReplay(run, caption=False)
+    removed = [e for e in run.events() if e["event"] == "removed"]
+    assert _halos(replay, switch_at / 2) == (0, 0)  # (the portal is still being built)
+    assert _halos(replay, switch_at + 0.5)[0] == 5
+    first = removed[0]
+    halos, marks = _halos(replay, first["t"] + 0.5)
+    assert halos == 4 and marks == (1 if first["slot"].startswith("node") else 2)
+    assert _halos(replay, replay.t1) == (0, 0)
 
 
 def test_a_physics_reconfiguration_refuses_what_it_cannot_run(tmp_path, capsys):
