@@ -598,6 +598,12 @@ class AssemblerAgent:
         if self.state is AssemblerState.IDLE:
             # the first coverage: the robot follows its centre (its arrival is no news)
             goal, action = self.centre.copy(), "follow"
+        if (obs.received_from is not None and self.held is None and self.state in (
+                AssemblerState.MOVING_DISASSEMBLY, AssemblerState.DISASSEMBLING)):
+            # a part it accepted arrived after it set out to take one out (a hand-over takes
+            # time where robots have bodies): it places that part first, the removal waits
+            self.task, self.removing = None, False
+            self.state = AssemblerState.WAITING
         if self.state is AssemblerState.WAITING:
             if obs.held is not None and self.held is None:
                 self.held = obs.held

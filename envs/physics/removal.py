@@ -170,6 +170,9 @@ class Removing:
 
     def _measure(self, body: AssemblerBody, r: Removal) -> None:
         """How far the standing parts moved since just before the release."""
+        # (a part another robot took out meanwhile is in its hand, not standing)
+        still = np.isin(r.watched, self.parts.bodies[self.ledger.slot >= 0])
+        r.watched, r.before = r.watched[still], r.before[still]
         asleep = int(np.sum(self.data.tree_asleep[self.model.body_treeid[r.watched]] >= 0))
         moved = (np.linalg.norm(self.data.xpos[r.watched] - r.before, axis=1)
                  if r.watched.size else np.zeros(1))
