@@ -3,8 +3,9 @@ structure puts it on the cradle of a deliverer beside it (reconfiguration, Sec. 
 
 The assembler turns to the deliverer, brings the part's centre to the cradle's carry site
 with a link's axis along the cradle (how the depot loads one), and the cradle welds it on
-at the pose it has when it is within `RemovalParams.cradle_gate` (reaches are corrected by
-the measured miss until it is); only then does the hand let go. The deliverer
+with its centre on the carry site (as the depot loads one) once it is within
+`RemovalParams.cradle_gate` (reaches are corrected by the measured miss until it is); only
+then does the hand let go. The deliverer
 holds still until the hand has let go (or the assembler gave up).
 """
 
@@ -130,8 +131,10 @@ class Giving:
 
     def _hand(self, body: AssemblerBody, give: Give, cradle: DelivererBody,
               gate_error: float) -> None:
-        # (at the pose it has: a part is never snapped, and nothing touches it here)
-        eq = self.welds.attach_current(self.data, cradle.robot.holder_body_id,
+        # (its centre onto the carry site, as the depot loads a cradle: a part that rode a
+        # few mm low, at the pose the hand left it, pressed into its dispenser's rails when
+        # it was returned, and the deliverer never got into the dock; M to A, seed 0)
+        eq = self.welds.attach_at_site(self.data, cradle.robot.holder_site_id,
                                        self.parts.body(give.part), eq_id=cradle.weld)
         self.journal.weld(Switch.CRADLE, eq)
         self.welds.release(self.data, body.weld)
