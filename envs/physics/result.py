@@ -54,8 +54,10 @@ class BuildEnd:
         self.prev_parts: np.ndarray | None = None
         self.max_part_speed = 0.0
         self.finished_at: float | None = None
-        self.settle_start: np.ndarray | None = None  # the standing parts' positions settle_delay
-        #                                              after the last placement
+        #: the standing parts' bodies, and their positions settle_delay after the last
+        #: placement (a part just returned to the depot may still roll: not counted)
+        self.settled: np.ndarray | None = None
+        self.settle_start: np.ndarray | None = None
 
     def _row(self, data: mujoco.MjData) -> dict:
         w = self.world
@@ -106,7 +108,6 @@ class BuildEnd:
             self.finished_at = now
         if (self.finished_at is not None and self.settle_start is None
                 and now - self.finished_at >= w.params.placement.settle_delay):
-            # (the structure's parts: one just returned to the depot may still roll)
             self.settled = w.parts.bodies[np.flatnonzero(w.ledger.slot != -1)]
             self.settle_start = w.data.xpos[self.settled].copy()
         if self.finished_at is not None and now - self.finished_at >= cfg.settle_time:

@@ -38,6 +38,9 @@ class Structure:
         self.journal = journal
         self.params = params
         self.spare = list(scene.welds.spares)
+        self._spare_ids = frozenset(scene.welds.spares)
+        #: the welds that may hold a part in the structure (never a hand's or a cradle's)
+        self._structural = self._spare_ids | frozenset(parts.own_welds)
         self._welded: dict[int, Pose] = {}
 
     def designed(self, slot: int) -> tuple[Pose, bool]:
@@ -111,20 +114,18 @@ class Structure:
             part = self.part_in(int(slot))
             self.weld_in(part, int(slot), data, placed=so_far, record=False)
             so_far[slot] = True
-            self.model.geom_conaffinity[self.parts.geoms[part]] = BIT_GROUND | BIT_ROBOT
+            self.solidify(part, record=False)
 
     def release(self, part: int, slot: int, data: mujoco.MjData) -> list[int]:
         """Every structure weld that holds `part` (its own, spares, its neighbours' welds to
         it) switched off, spares back in the pool; it stops being an obstacle for bases.
         Only the hand's weld may hold it after this: the caller has made that one first."""
         body = self.parts.body(part)
-        structural = set(self.parts.own_welds) | set(self.scene.welds.spares)
-        released = [eq for eq in self.welds.welds_of(data, body) if eq in structural]
-        spares = set(self.scene.welds.spares)
+        released = [eq for eq in self.welds.welds_of(data, body) if eq in self._structural]
         for eq in released:
             self.welds.release(data, eq)
             self.journal.weld(Switch.RELEASE, eq)
-            if eq in spares:
+            if eq in self._spare_ids:
                 self.spare.append(eq)
         del self._welded[slot]
         geom = self.parts.geoms[part]
@@ -132,11 +133,12 @@ class Structure:
         self.journal.solidify(geom)
         return released
 
-    def solidify(self, part: int) -> None:
+    def solidify(self, part: int, record: bool = True) -> None:
         """A placed part becomes an obstacle for robot bases."""
         geom = self.parts.geoms[part]
         self.model.geom_conaffinity[geom] = BIT_GROUND | BIT_ROBOT
-        self.journal.solidify(geom)
+        if record:
+            self.journal.solidify(geom)
 
     def part_in(self, slot: int) -> int:
         """The part standing in `slot`."""
