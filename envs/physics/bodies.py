@@ -120,6 +120,12 @@ class AssemblerBody(Body):
     approach_skip: int = 0  # places to pass over: the first ones were blocked
     hold_rev: int = 0  # bumped whenever its holding pose changes
 
+    def hold_here(self, base: np.ndarray) -> None:
+        """Where it stands now is where it stays without a goal (a stale holding pose, once
+        driven to straight from a place to stand, took it into the structure)."""
+        self.hold = np.asarray(base, dtype=float).copy()
+        self.hold_rev += 1
+
 
 @dataclass
 class DelivererBody(Body):

@@ -112,6 +112,7 @@ class Giving:
                 self._aim(body, give, arm, site, link, base, correct=gate)
         elif give.stage is GiveStage.RETRACT and arm.ready(t):
             body.face = None
+            body.hold_here(base)
             body.procedure = None
         return False
 

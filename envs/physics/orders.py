@@ -124,7 +124,9 @@ class Orders:
             g = np.asarray(c.goal, dtype=float)[:2]
             self.nav.go(body, (Goal.CENTRE, tuple(np.round(g * 4.0))),
                         lambda: self._wait_at(body, g), tol=self.params.navigation.point_tol)
-        elif c.goal is None:
+        elif c.goal is None or body.nav.key is None:
+            # (a goal it does not drive to, a waiting place, with no navigation left: its
+            # place to stand was given up while it gave a part away; it stays where it is)
             self.nav.go(body, (Goal.HOLD, body.hold_rev), body.hold)
 
     def _wait_at(self, body: AssemblerBody, centre: np.ndarray) -> np.ndarray:

@@ -232,5 +232,6 @@ class Placing:
             p.blocked += 1
         else:
             body.approach_skip += 1
+            body.hold_here(self.nav.senses.bases[body.k])
             body.nav = Nav()
 

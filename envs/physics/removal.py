@@ -144,6 +144,7 @@ class Removing:
                 arm.home()
                 r.stage = RemoveStage.RETRACT
         elif r.stage is RemoveStage.RETRACT and arm.ready(t):
+            body.hold_here(self.senses.bases[body.k])
             body.procedure = None
 
     def _take(self, body: AssemblerBody, r: Removal, gate_error: float) -> None:
