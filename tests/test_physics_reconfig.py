@@ -15,11 +15,14 @@ import numpy as np
 import pytest
 
 from trussim.cli import main
+from trussim.controllers.messages import Command
 from trussim.envs.ledger import DEPOT, PLACED
 from trussim.envs.physics import PhysicsConfig, PhysicsWorld
+from trussim.envs.physics.bodies import Goal
 from trussim.envs.physics.removal import Removal, RemoveStage
 from trussim.envs.states import STATE_SPEC, Switch, model_from_bytes
 from trussim.envs.welds import placement_gate
+from trussim.envs.world import Team
 from trussim.models.parts import Pose
 from trussim.models.reconfig import SlotKind, reconfiguration
 from trussim.models.truss import load_structure
@@ -106,6 +109,23 @@ def test_the_drift_check_sees_a_part_that_moved():
     event = world.crew.journal.log.events[-1]
     assert event["event"] == "removal_settled" and not event["within"]
     assert event["drift_mm"] == pytest.approx(2.0, abs=0.01)
+
+
+def test_an_assembler_giving_a_part_away_stays_where_it_stands():
+    """Its place to stand given up (another robot pressed it off) while its agent says
+    'give' with a waiting place it does not drive to: it holds where it is, not at an older
+    holding pose (driven to straight, that once took a base into the A-bridge)."""
+    world = _world()
+    world.begin()
+    world.observe(Team.ASSEMBLERS)  # (the robots sense where they stand)
+    body = world.a_bodies[0]
+    here = world.senses.bases[body.k].copy()
+    body.hold = here + np.array([-3.0, 0.0, 0.0])  # where it waited long ago
+    world.crew.placing.blocked(body)
+    world.crew.orders.assembler(body, Command(goal=here[:2] + 2.0, action="give",
+                                              target=(0,)))
+    assert body.nav.goal is Goal.HOLD
+    np.testing.assert_allclose(body.nav.pose, here)
 
 
 def test_a_reconfiguration_completes_to_the_design(rebuilt):
