@@ -67,3 +67,35 @@ class ProgressLine:
             self.stream.write("\r\x1b[K")
             self.stream.flush()
             self.drawn = False
+
+
+class SweepLine:
+    """A sweep's progress on stderr: builds done of all, elapsed, time left estimated from
+    the builds this run has done (those found in the table from an earlier run excluded)."""
+
+    def __init__(self, stream: TextIO | None = None, terminal: bool | None = None,
+                 clock=time.monotonic):
+        self.line = ProgressLine(stream, terminal, clock)
+        self.first: int | None = None  # builds done when this run's first one came in
+
+    def __call__(self, row, done: int, total: int) -> None:
+        line = self.line
+        now = line.clock()
+        if self.first is None:
+            self.first = done - 1
+        ran = done - self.first
+        if done < total and now - line.last < (TERMINAL_EVERY if line.terminal else LOG_EVERY):
+            return
+        line.last = now
+        wall = now - line.start
+        left = f"~{_duration(wall * (total - done) / ran)} left" if done < total else "done"
+        text = f"{done}/{total} builds, {_duration(wall)} elapsed, {left}"
+        if line.terminal:
+            line.stream.write(f"\r\x1b[K{text}")
+            line.drawn = True
+        else:
+            line.stream.write(f"sweep: {text}\n")
+        line.stream.flush()
+
+    def close(self) -> None:
+        self.line.close()
