@@ -58,6 +58,7 @@ class PartLedger:
         self.stood[list(start)] = True
         self.rebuilding = bool(start)
         self.taken_out = 0  # parts that came out of the structure so far
+        self._out: set[int] = set()  # ... and are not put away yet (in a slot or the depot)
 
     def _find(self, status: int, holder: int) -> int | None:
         if status in self._by_holder:
@@ -103,6 +104,7 @@ class PartLedger:
     def restock(self, deliverer: int) -> int:
         part = self._need(CARRIED, deliverer)
         self._move(part, DEPOT)
+        self._out.discard(part)
         return part
 
     def hand_over(self, deliverer: int, assembler: int) -> int:
@@ -121,6 +123,7 @@ class PartLedger:
         self._move(part, PLACED)
         self.slot[part] = slot
         self.slot_placed[slot] = True
+        self._out.discard(part)
         return part
 
     def retarget(self, goal: frozenset[int]) -> None:
@@ -132,6 +135,7 @@ class PartLedger:
         self.stood = self.slot_placed.copy()
         self.rebuilding = True
         self.taken_out = 0
+        self._out = set()
 
     def take_out(self, assembler: int, slot: int) -> int:
         """The part in `slot` comes out into assembler's hands."""
@@ -144,6 +148,7 @@ class PartLedger:
         self.slot[part] = -1
         self.slot_placed[slot] = False
         self.taken_out += 1
+        self._out.add(part)
         return part
 
     def pass_to(self, assembler: int, deliverer: int) -> int:
@@ -170,6 +175,7 @@ class PartLedger:
         part = self._find(status, holder)
         if part is not None:
             self._move(part, LOST)
+            self._out.discard(part)
         return part
 
     def carried_part(self, deliverer: int) -> int | None:
@@ -201,10 +207,15 @@ class PartLedger:
 
     def all_placed(self) -> bool:
         """Every slot of the goal filled, and (a reconfiguration) no other, every part that
-        came out put away (in a slot or the depot)."""
+        came out put away (in a slot or the depot). A part a deliverer took from the depot
+        does not count: as in a build from nothing, one fetched as the last slot filled
+        leaves the structure finished (the portal's reconfiguration once ended 'unfinished'
+        with such a pick-up 0.2 s after its last placement)."""
         if not np.array_equal(self.slot_placed, self.goal):
             return False
-        return not self.rebuilding or not (self._by_holder[CARRIED] or self._by_holder[HELD])
+        if not self.rebuilding:
+            return True
+        return not self._out
 
     def work_total(self) -> int:
         """Slots to fill, and (a reconfiguration) to empty."""

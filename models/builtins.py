@@ -134,13 +134,16 @@ def _check_edge_connected(letter: Letter) -> None:
         raise ValueError(f"letter {letter.name!r}: cells {sorted(cells - seen)} hang by corners")
 
 
-def _cell_links(cells: Iterable[tuple[int, int]]) -> dict[tuple, str]:
+def _cell_links(cells: Iterable[tuple[int, int]], diagonals: bool = True
+                ) -> dict[tuple, str]:
     """Lattice links {((i, j), (i, j)): type} of the cells, sides deduplicated."""
     links: dict[tuple, str] = {}
     for c, r in cells:
         corners = {(dc, dr): (c + dc, r + dr) for dc in (0, 1) for dr in (0, 1)}
         for a, b in (((0, 0), (1, 0)), ((0, 1), (1, 1)), ((0, 0), (0, 1)), ((1, 0), (1, 1))):
             links[tuple(sorted((corners[a], corners[b])))] = SIDE
+        if not diagonals:
+            continue
         if (c + r) % 2 == 0:
             diagonal = (corners[(0, 0)], corners[(1, 1)])
         else:
@@ -150,24 +153,26 @@ def _cell_links(cells: Iterable[tuple[int, int]]) -> dict[tuple, str]:
 
 
 def planar_letter(name: str, letter: Letter, pitch: float = PLANAR_PITCH,
-                  corner: bool = False) -> Truss:
+                  corner: bool = False, diagonals: bool = True) -> Truss:
     """The letter lying in the x-y plane (z = 0), rows along +y; grounded along y = 0, or
     (`corner`) at its lower left node only: the paper's bridge "built from the lower left
-    corner" (Fig. 7), where everything grows from one node."""
+    corner" (Fig. 7), where everything grows from one node. Without `diagonals`: square
+    cells of one link type and connectors, the paper's Sec. III setting."""
     _check_edge_connected(letter)
-    links = _cell_links(letter.cells())
+    links = _cell_links(letter.cells(), diagonals)
     points = sorted({p for link in links for p in link}, key=lambda p: (p[1], p[0]))
     index = {p: k for k, p in enumerate(points)}
     nodes = np.array([[i * pitch, j * pitch, 0.0] for i, j in points])
     edges = sorted((index[a], index[b], t) for (a, b), t in links.items())
     grounded = (tuple(index[p] for p in points if p[1] == 0) if not corner
                 else (index[min(points, key=lambda p: (p[1], p[0]))],))
+    types = link_types(pitch)
     return Truss(
         name,
         nodes,
         tuple((u, v) for u, v, _ in edges),
         tuple(t for _, _, t in edges),
-        link_types(pitch),
+        types if diagonals else {SIDE: types[SIDE]},
         grounded,
     )
 
@@ -224,6 +229,8 @@ BUILDERS = {
     "a-bridge": lambda: planar_letter("a-bridge", A_PLANAR),
     "m-bridge": lambda: planar_letter("m-bridge", M_PLANAR),
     "a-bridge-corner": lambda: planar_letter("a-bridge-corner", A_PLANAR, corner=True),
+    # (the paper's Sec. III bridge: connectors and one link type)
+    "a-bridge-plain": lambda: planar_letter("a-bridge-plain", A_PLANAR, diagonals=False),
     "a-bridge-3d": lambda: solid_letter("a-bridge-3d", A_SOLID),
     "m-bridge-3d": lambda: solid_letter("m-bridge-3d", M_SOLID),
 }

@@ -50,3 +50,23 @@ def test_check_catches(ledger: PartLedger, what: str, message: str) -> None:
     broken(ledger, what)
     with pytest.raises(ConservationError, match=message.replace("(", r"\(").replace(")", r"\)")):
         ledger.check()
+
+
+def test_a_reconfiguration_is_finished_with_a_depot_part_on_the_way():
+    """Every goal slot filled and no other: a part fetched from the depot does not hold the
+    end back (as in a build from nothing); a part taken out of the structure does until it
+    is put away."""
+    truss = load_structure("a-bridge")
+    n = len(truss.slots)
+    led = PartLedger(truss, truss.part_types, spares=1, start=frozenset(range(n)),
+                     goal=frozenset(range(n - 1)))
+    assert not led.all_placed()  # (the last slot is still to empty)
+    led.take_out(0, n - 1)
+    assert not led.all_placed()  # in a hand
+    led.pass_to(0, 0)
+    assert not led.all_placed()  # on a cradle
+    led.restock(0)
+    assert led.all_placed()
+    spare = led.types[int(led.part_type[-1])]
+    assert led.dispense(spare, 1) is not None
+    assert led.all_placed()  # a spare fetched as the work ended

@@ -28,7 +28,8 @@ from trussim.models.truss import (
 )
 from trussim.render.structure_plot import draw_structure
 
-BUILTINS = ("a-bridge", "a-bridge-3d", "a-bridge-corner", "m-bridge", "m-bridge-3d")
+BUILTINS = ("a-bridge", "a-bridge-3d", "a-bridge-corner", "a-bridge-plain", "m-bridge",
+            "m-bridge-3d")
 PLANAR = ("a-bridge", "m-bridge")
 SOLID = ("a-bridge-3d", "m-bridge-3d")
 
@@ -67,7 +68,9 @@ def test_builtin_names_are_the_generated_ones() -> None:
 def test_builtin_loads_and_is_consistent(name: str) -> None:
     truss = load_structure(name)
     assert truss.name == name
-    assert truss.part_types == (CONNECTOR, "diagonal", "side")
+    # (the plain A-bridge, the paper's Sec. III setting, has one link type)
+    assert truss.part_types == ((CONNECTOR, "side") if name == "a-bridge-plain" else
+                                (CONNECTOR, "diagonal", "side"))
     assert all(u < v for u, v in truss.edges)
     assert len(set(truss.edges)) == len(truss.edges)
     assert truss.degree.min() >= 2
@@ -75,7 +78,8 @@ def test_builtin_loads_and_is_consistent(name: str) -> None:
     for length, type_name in zip(lengths, truss.edge_types, strict=True):
         assert length == pytest.approx(truss.link_types[type_name].length, abs=1e-12)
     pitch = truss.link_types["side"].length
-    assert truss.link_types["diagonal"].length == pytest.approx(pitch * math.sqrt(2.0))
+    if "diagonal" in truss.link_types:
+        assert truss.link_types["diagonal"].length == pytest.approx(pitch * math.sqrt(2.0))
     for link in truss.link_types.values():
         assert link.tolerance == pytest.approx(0.005 * pitch)
 
