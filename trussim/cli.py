@@ -158,9 +158,11 @@ def make_parser() -> argparse.ArgumentParser:
     from trussim.render.commands import add_commands
 
     COMMANDS.update(add_commands(sub, fmt))
+    from trussim.reproduce.command import add_command as add_reproduce
     from trussim.sweeps.command import add_command
 
     COMMANDS.update(add_command(sub, fmt))
+    COMMANDS.update(add_reproduce(sub, fmt))
 
     replay = sub.add_parser("replay", help="re-simulate a physics run folder from its record "
                             "alone", formatter_class=fmt)

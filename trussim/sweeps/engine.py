@@ -129,6 +129,8 @@ def _rows_of_group(group: list[SweepPoint]) -> list[Row]:
 
 def _run_local(jobs: list[list[SweepPoint]], workers: int, on_row: Callable[[Row], None]
                ) -> None:
+    if not jobs:
+        return
     if workers == 1 or len(jobs) == 1:
         for job in jobs:
             run_group(job, on_row)

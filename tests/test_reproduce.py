@@ -1,0 +1,81 @@
+"""`trussim reproduce`: figures write their PNG, CSV and report section; the verdicts follow
+the measurements (they can fail); the report keeps other figures' sections; bad input is
+refused before any work."""
+
+from __future__ import annotations
+
+import csv
+import itertools
+
+import numpy as np
+import pytest
+
+from trussim.cli import main
+from trussim.errors import ConfigError
+from trussim.reproduce import PAPER, reproduce
+from trussim.reproduce import fig4 as fig4_module
+from trussim.reproduce.report import REPORT, Claim, Section, Verdict, write_report
+
+
+def _section(fig: str, measured: str) -> Section:
+    return Section(fig, f"{fig} title", "setting", (Claim("c", "p", measured, Verdict.HOLDS),),
+                   (f"{fig}/{fig}.png",))
+
+
+def test_a_figure_run_again_replaces_only_its_section(tmp_path):
+    write_report(tmp_path, [_section("fig4", "first"), _section("fig1", "one")], PAPER)
+    write_report(tmp_path, [_section("fig4", "second")], PAPER)
+    text = (tmp_path / REPORT).read_text()
+    assert "| one |" in text and "| second |" in text and "| first |" not in text
+    assert text.index("fig1 title") < text.index("fig4 title")  # (the paper's order)
+
+
+def test_fig1_writes_its_picture_data_and_claims(tmp_path, capsys):
+    assert main(["reproduce", "fig1", "--runs", "1", "--out", str(tmp_path)]) == 0
+    assert "report:" in capsys.readouterr().out
+    rows = list(csv.DictReader((tmp_path / "fig1" / "fig1.csv").read_text().splitlines()))
+    assert len(rows) == 3 * 3  # (4, 6 and 10 robots, three stopping rules)
+    converged = [float(r["relative_spread"]) for r in rows if r["rule"] == "converged"]
+    balance = [float(r["relative_spread"]) for r in rows if r["rule"] == "balance"]
+    assert max(converged) < min(balance) and max(converged) < 0.01
+    for name in ("fig1.png", "fig1-spread-start.png"):
+        assert (tmp_path / "fig1" / name).stat().st_size > 10_000
+    text = (tmp_path / REPORT).read_text()
+    assert text.count("| **holds** |") == 3 and text.count("| **differs** |") == 1
+
+
+def _table(time_of) -> dict:
+    """A synthetic Fig. 4 table: construction time time_of(N_a, ratio, T_a), travel 1/N_d."""
+    t = {}
+    for na, r, ta in itertools.product(fig4_module.ASSEMBLERS, fig4_module.RATIOS,
+                                       fig4_module.ASSEMBLY_TIMES):
+        t[(na, r, ta)] = {"time": np.full(3, time_of(na, r, ta)),
+                          "travel": np.full(3, 1000.0 / (na * r) ** 0.5),
+                          "completed": np.ones(3, bool)}
+    return t
+
+
+def test_fig4_verdicts_follow_the_measurements():
+    ideal = _table(lambda na, r, ta: 100.0 * ta / na * (1 + 1 / r))
+    verdicts = [c.verdict for c in fig4_module._claims(ideal, {1.0: 0.5, 20.0: 0.9})]
+    assert verdicts[0] is Verdict.HOLDS and verdicts[3] is Verdict.HOLDS
+    flat = _table(lambda na, r, ta: 1000.0)  # more robots, no faster: not proportional
+    assert fig4_module._claims(flat, {1.0: 0.5, 20.0: 0.9})[0].verdict is Verdict.FAILS
+    # the same efficiency at both assembly times, and an ablation that does not explain it
+    same = fig4_module._claims(ideal, {1.0: 0.9, 20.0: 0.5})[1]
+    assert same.verdict is Verdict.FAILS
+
+
+@pytest.mark.parametrize("args, match", [
+    (("fig11",), "choose one of fig1, fig2"),
+    (("fig2",), "fig2: not reproduced yet; built so far: fig1, fig4"),
+    (("fig1", "--world", "physics"), "fig1 is reproduced in the kinematic world so far"),
+    (("fig1", "--runs", "0"), "--runs 0"),
+])
+def test_bad_reproductions_are_refused(tmp_path, capsys, args, match):
+    assert main(["reproduce", *args, "--out", str(tmp_path / "r")]) == 2
+    assert match in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+    with pytest.raises(ConfigError):
+        reproduce(args[0], tmp_path / "r", runs=0 if "0" in args else 1,
+                  world="physics" if "physics" in args else "kinematic")

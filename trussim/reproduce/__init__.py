@@ -1,0 +1,63 @@
+"""`trussim reproduce FIG`: the paper's figures, each with its PNG, its data (CSV) and a
+section of REPORT.md that sets the paper's claims beside what was measured.
+
+Each figure is a module with `run(Context) -> Section`; `FIGURES` lists those built so far,
+`PAPER` every figure of the paper.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from pathlib import Path
+
+from trussim.errors import ConfigError
+from trussim.machine import machine_line
+from trussim.reproduce.context import Context
+from trussim.reproduce.report import Section, write_report
+
+PAPER = tuple(f"fig{k}" for k in range(1, 11))
+FIGURES = ("fig1", "fig4")  # (the others are not reproduced yet)
+WORLDS = {"fig1": ("kinematic",), "fig4": ("kinematic",)}
+MAX_RUNS = 1000
+
+
+def figures_for(name: str) -> tuple[str, ...]:
+    if name == "all":
+        return FIGURES
+    if name not in PAPER:
+        raise ConfigError(f"reproduce {name!r}: choose one of {', '.join(PAPER)} or all")
+    if name not in FIGURES:
+        raise ConfigError(f"reproduce {name}: not reproduced yet; built so far: "
+                          f"{', '.join(FIGURES)} (or all)")
+    return (name,)
+
+
+def reproduce(name: str, out: str | Path, *, runs: int = 10, world: str = "kinematic",
+              workers: int = 2, say=None) -> Path:
+    """Run the figures of `name` (a figure or all) into `out`; the report's path."""
+    from trussim import checks
+    from trussim.paths import check_output_folder
+
+    figs = figures_for(name)
+    runs = checks.integer("--runs", runs, 1, MAX_RUNS)
+    workers = checks.integer("--workers", workers, 1, 1024)
+    world = str(checks.choice("--world", world, ("kinematic", "physics")))
+    for fig in figs:
+        if world not in WORLDS[fig]:
+            raise ConfigError(f"reproduce {fig} --world {world}: {fig} is reproduced in the "
+                              f"{', '.join(WORLDS[fig])} world so far")
+    folder = check_output_folder("--out", out)
+    folder.mkdir(parents=True, exist_ok=True)
+    ctx = Context(folder, runs, world, workers, machine_line())
+    sections: list[Section] = []
+    for fig in figs:
+        t0 = time.perf_counter()
+        section = importlib.import_module(f"trussim.reproduce.{fig}").run(ctx)
+        wall = time.perf_counter() - t0
+        sections.append(Section(section.fig, section.title,
+                                f"{section.setting} Wall time {wall:.0f} s.", section.claims,
+                                section.files, section.notes))
+        if say is not None:
+            say(f"{fig}: {len(section.claims)} claims, {wall:.0f} s")
+    return write_report(folder, sections, PAPER)
