@@ -179,3 +179,20 @@ def test_a_folder_of_another_sweep_is_refused(tmp_path, capsys):
                  "--engine", "spark"])
     assert code == 2 and "--engine 'spark': choose one of local, ray" in \
         capsys.readouterr().err
+
+
+def test_the_progress_line_estimates_the_time_left_from_this_runs_builds():
+    import io
+
+    from trussim.progress import SweepLine
+
+    now = [0.0]
+    stream = io.StringIO()
+    line = SweepLine(stream, terminal=False, clock=lambda: now[0])
+    now[0] = 61.0
+    line(None, 5, 10)  # (4 builds found from an earlier run: this run has done one)
+    now[0] = 122.0
+    line(None, 6, 10)
+    lines = stream.getvalue().splitlines()
+    assert lines == ["sweep: 5/10 builds, 1m01s elapsed, ~5m05s left",
+                     "sweep: 6/10 builds, 2m02s elapsed, ~4m04s left"]

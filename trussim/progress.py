@@ -50,15 +50,20 @@ class ProgressLine:
 
     def __call__(self, p: Progress) -> None:
         now = self.clock()
-        if now - self.last < (TERMINAL_EVERY if self.terminal else LOG_EVERY):
-            return
+        if self.due(now):
+            self.draw(now, describe(p, now - self.start))
+
+    def due(self, now: float) -> bool:
+        return now - self.last >= (TERMINAL_EVERY if self.terminal else LOG_EVERY)
+
+    def draw(self, now: float, text: str, label: str = "progress") -> None:
+        """The line in place on a terminal, a labelled line in a log."""
         self.last = now
-        text = describe(p, now - self.start)
         if self.terminal:
             self.stream.write(f"\r\x1b[K{text}")
             self.drawn = True
         else:
-            self.stream.write(f"progress: {text}\n")
+            self.stream.write(f"{label}: {text}\n")
         self.stream.flush()
 
     def close(self) -> None:
@@ -84,18 +89,11 @@ class SweepLine:
         if self.first is None:
             self.first = done - 1
         ran = done - self.first
-        if done < total and now - line.last < (TERMINAL_EVERY if line.terminal else LOG_EVERY):
+        if done < total and not line.due(now):
             return
-        line.last = now
         wall = now - line.start
         left = f"~{_duration(wall * (total - done) / ran)} left" if done < total else "done"
-        text = f"{done}/{total} builds, {_duration(wall)} elapsed, {left}"
-        if line.terminal:
-            line.stream.write(f"\r\x1b[K{text}")
-            line.drawn = True
-        else:
-            line.stream.write(f"sweep: {text}\n")
-        line.stream.flush()
+        line.draw(now, f"{done}/{total} builds, {_duration(wall)} elapsed, {left}", "sweep")
 
     def close(self) -> None:
         self.line.close()
