@@ -12,7 +12,7 @@ import pytest
 
 from trussim.cli import main
 from trussim.errors import ConfigError
-from trussim.reproduce import PAPER, reproduce
+from trussim.reproduce import PAPER, fig23, reproduce
 from trussim.reproduce import fig4 as fig4_module
 from trussim.reproduce.report import REPORT, Claim, Section, Verdict, write_report
 
@@ -66,9 +66,20 @@ def test_fig4_verdicts_follow_the_measurements():
     assert same.verdict is Verdict.FAILS
 
 
+def test_the_theorems_bounds_and_the_deviation_by_parts_delivered():
+    assert fig23.theorem1(np.array(156.0)) == pytest.approx(8.4759, abs=1e-4)  # m=156, n=10
+    assert fig23.theorem2() == pytest.approx(1.2033, abs=1e-4)  # ln ln 10 / ln 2
+    # three frames: nothing delivered, then 1 part (D = 3, 1: deviation 1), then 3 (D = 0, 4)
+    build = {"demand": np.array([[2.0, 2.0], [3.0, 1.0], [0.0, 4.0]]),
+             "delivered": np.array([0, 1, 3])}
+    dev = fig23.deviation_by_delivered(build, 4)
+    np.testing.assert_array_equal(dev[:4], [0.0, 1.0, 2.0, 2.0])
+    assert np.isnan(dev[4])  # (never delivered)
+
+
 @pytest.mark.parametrize("args, match", [
     (("fig11",), "choose one of fig1, fig2"),
-    (("fig2",), "fig2: not reproduced yet; built so far: fig1, fig4"),
+    (("fig5",), "fig5: not reproduced yet; built so far: fig1, fig2, fig3, fig4"),
     (("fig1", "--world", "physics"), "fig1 is reproduced in the kinematic world so far"),
     (("fig1", "--runs", "0"), "--runs 0"),
 ])

@@ -1,8 +1,8 @@
 """`trussim reproduce FIG`: the paper's figures, each with its PNG, its data (CSV) and a
 section of REPORT.md that sets the paper's claims beside what was measured.
 
-Each figure is a module with `run(Context) -> Section`; `FIGURES` lists those built so far,
-`PAPER` every figure of the paper.
+Each figure is a function `run(Context) -> Section` (`RUNNERS`: those built so far);
+`PAPER` lists every figure of the paper.
 """
 
 from __future__ import annotations
@@ -17,8 +17,11 @@ from trussim.reproduce.context import Context
 from trussim.reproduce.report import Section, write_report
 
 PAPER = tuple(f"fig{k}" for k in range(1, 11))
-FIGURES = ("fig1", "fig4")  # (the others are not reproduced yet)
-WORLDS = {"fig1": ("kinematic",), "fig4": ("kinematic",)}
+#: figure -> (module, function) of those built so far (the others are not reproduced yet)
+RUNNERS = {"fig1": ("fig1", "run"), "fig2": ("fig23", "run_fig2"),
+           "fig3": ("fig23", "run_fig3"), "fig4": ("fig4", "run")}
+FIGURES = tuple(RUNNERS)
+WORLDS = {fig: ("kinematic",) for fig in FIGURES}
 MAX_RUNS = 1000
 
 
@@ -53,7 +56,8 @@ def reproduce(name: str, out: str | Path, *, runs: int = 10, world: str = "kinem
     sections: list[Section] = []
     for fig in figs:
         t0 = time.perf_counter()
-        section = importlib.import_module(f"trussim.reproduce.{fig}").run(ctx)
+        module, function = RUNNERS[fig]
+        section = getattr(importlib.import_module(f"trussim.reproduce.{module}"), function)(ctx)
         wall = time.perf_counter() - t0
         sections.append(Section(section.fig, section.title,
                                 f"{section.setting} Wall time {wall:.0f} s.", section.claims,
