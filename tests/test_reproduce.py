@@ -12,7 +12,7 @@ import pytest
 
 from trussim.cli import main
 from trussim.errors import ConfigError
-from trussim.reproduce import PAPER, fig23, reproduce
+from trussim.reproduce import PAPER, fig23, fig56, reproduce
 from trussim.reproduce import fig4 as fig4_module
 from trussim.reproduce.report import REPORT, Claim, Section, Verdict, write_report
 
@@ -77,9 +77,17 @@ def test_the_theorems_bounds_and_the_deviation_by_parts_delivered():
     assert np.isnan(dev[4])  # (never delivered)
 
 
+def test_the_cost_recovery_after_a_failure():
+    t = np.array([0.0, 499.0, 500.0, 501.0, 503.0, 510.0])
+    before, peak, settle = fig56.recovery(t, np.array([1.0, 1e-4, 0.5, 0.2, 5e-4, 1e-4]))
+    assert (before, peak, settle) == (1e-4, 0.5, 3.0)
+    never = fig56.recovery(t, np.array([1.0, 1e-4, 0.5, 0.2, 0.1, 0.05]))
+    assert never[2] == float("inf")
+
+
 @pytest.mark.parametrize("args, match", [
     (("fig11",), "choose one of fig1, fig2"),
-    (("fig5",), "fig5: not reproduced yet; built so far: fig1, fig2, fig3, fig4"),
+    (("fig7",), "fig7: not reproduced yet; built so far: fig1, fig2, fig3, fig4, fig5, fig6"),
     (("fig1", "--world", "physics"), "fig1 is reproduced in the kinematic world so far"),
     (("fig1", "--runs", "0"), "--runs 0"),
 ])

@@ -19,7 +19,8 @@ from trussim.reproduce.report import Section, write_report
 PAPER = tuple(f"fig{k}" for k in range(1, 11))
 #: figure -> (module, function) of those built so far (the others are not reproduced yet)
 RUNNERS = {"fig1": ("fig1", "run"), "fig2": ("fig23", "run_fig2"),
-           "fig3": ("fig23", "run_fig3"), "fig4": ("fig4", "run")}
+           "fig3": ("fig23", "run_fig3"), "fig4": ("fig4", "run"), "fig5": ("fig56", "run"),
+           "fig6": ("fig56", "run")}
 FIGURES = tuple(RUNNERS)
 WORLDS = {fig: ("kinematic",) for fig in FIGURES}
 MAX_RUNS = 1000
@@ -54,7 +55,10 @@ def reproduce(name: str, out: str | Path, *, runs: int = 10, world: str = "kinem
     folder.mkdir(parents=True, exist_ok=True)
     ctx = Context(folder, runs, world, workers, machine_line())
     sections: list[Section] = []
-    for fig in figs:
+    # (figures drawn by one run, Figs. 5 and 6, run once)
+    for fig in dict.fromkeys(figs, None):
+        if any(RUNNERS[fig] == RUNNERS[s.fig] for s in sections):
+            continue
         t0 = time.perf_counter()
         module, function = RUNNERS[fig]
         section = getattr(importlib.import_module(f"trussim.reproduce.{module}"), function)(ctx)
