@@ -20,7 +20,7 @@ PAPER = tuple(f"fig{k}" for k in range(1, 11))
 #: figure -> (module, function) of those built so far (the others are not reproduced yet)
 RUNNERS = {"fig1": ("fig1", "run"), "fig2": ("fig23", "run_fig2"),
            "fig3": ("fig23", "run_fig3"), "fig4": ("fig4", "run"), "fig5": ("fig56", "run"),
-           "fig6": ("fig56", "run")}
+           "fig6": ("fig56", "run"), "fig7": ("fig78", "run"), "fig8": ("fig78", "run")}
 FIGURES = tuple(RUNNERS)
 WORLDS = {fig: ("kinematic",) for fig in FIGURES}
 MAX_RUNS = 1000

@@ -1,0 +1,147 @@
+"""Figs. 7-8: construction in order (Sec. IV-B). 2 + 2 robots build the bridge from its lower
+left corner (`a-bridge-corner`, `--order connected`), partitioning by the density revealed
+as the structure grows; the cost H stays almost flat though phi_t changes (Fig. 8(a)), and
+the two masses stay almost identical (Fig. 8(b)).
+
+The ablation of the cause the paper names ("the controller incorporates the time varying
+density function"): the same builds without Eq. 12's feed-forward F_i.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from trussim.reproduce.context import Context
+from trussim.reproduce.report import Claim, Section, Verdict
+
+STRUCTURE = "a-bridge-corner"
+TEAM = 2
+#: "almost flat" and "almost identical", as this report judges them
+FLAT_H = 0.01
+EQUAL_MASSES = 0.05
+
+
+def _build(job: tuple[int, bool]) -> dict:
+    from trussim.controllers.coverage import CoverageParams
+    from trussim.envs.kinematic import KinematicConfig, KinematicWorld
+    from trussim.models.truss import load_structure
+
+    seed, feed_forward = job
+    cfg = KinematicConfig(assemblers=TEAM, deliverers=TEAM, order="connected")
+    result = KinematicWorld(load_structure(STRUCTURE), cfg, np.random.default_rng(seed),
+                            coverage_params=CoverageParams(feed_forward=feed_forward)).run()
+    s, tr = result.summary, result.trace
+    after = tr["t"] > s["coverage_time"] + 1e-9  # (once the first coverage has settled)
+    m = tr["masses"][after]
+    spread = (m.max(axis=1) - m.min(axis=1)) / m.mean(axis=1)
+    return {"seed": seed, "feed_forward": feed_forward, "completed": bool(s["completed"]),
+            "time": float(s["construction_time"]), "H_max": float(tr["H"][after].max()),
+            "H_mean": float(tr["H"][after].mean()), "spread_max": float(spread.max()),
+            "spread_q95": float(np.quantile(spread, 0.95)), "t": tr["t"], "H": tr["H"],
+            "masses": tr["masses"]}
+
+
+def run(ctx: Context) -> Section:
+    import trussim
+
+    seven, eight = ctx.figure_folder("fig7"), ctx.figure_folder("fig8")
+    jobs = [(s, ff) for ff in (True, False) for s in range(ctx.runs)]
+    with ProcessPoolExecutor(ctx.workers) as pool:
+        rows = list(pool.map(_build, jobs))
+    run0 = seven / "run-s0"
+    trussim.build(STRUCTURE, assemblers=TEAM, deliverers=TEAM, order="connected", seed=0,
+                  out=run0)
+    _snapshots(run0, seven / "fig7.png")
+    on = [r for r in rows if r["feed_forward"]]
+    off = [r for r in rows if not r["feed_forward"]]
+    _plot(on[0], eight / "fig8.png")
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    keys = ("seed", "feed_forward", "completed", "time", "H_max", "H_mean", "spread_max",
+            "spread_q95")
+    w.writerow(keys)
+    for r in rows:
+        w.writerow([repr(r[k]) if isinstance(r[k], float) else r[k] for k in keys])
+    (eight / "fig8.csv").write_text(out.getvalue(), encoding="utf-8")
+    done = sum(r["completed"] for r in on)
+
+    def mean(rs: list[dict], k: str) -> float:
+        return float(np.mean([r[k] for r in rs]))
+
+    flat = max(r["H_max"] for r in on)
+    claims = (
+        Claim("Two assembling robots build the bridge from the lower left corner, the "
+              "density revealed as the structure grows", "Fig. 7",
+              f"{done}/{ctx.runs} builds complete, in {mean(on, 'time'):.0f} s (mean)",
+              Verdict.HOLDS if done == ctx.runs else Verdict.FAILS),
+        Claim("The cost function is almost flat even though phi_t changes during "
+              "construction, since the controller incorporates the time-varying density",
+              "Sec. IV-B, Fig. 8(a)",
+              f"H after the first coverage: max {flat:.2g} (worst run), mean "
+              f"{mean(on, 'H_mean'):.2g}; without the feed-forward F_i (ablation): max "
+              f"{max(r['H_max'] for r in off):.2g}, mean {mean(off, 'H_mean'):.2g}" + (
+                  "; F_i changes nothing measurable here: Eq. 7's discrete step cap "
+                  "(`step_fraction`) re-balances faster than T_a = 5 s reveals"
+                  if abs(max(r["H_max"] for r in off) - flat) <= 0.1 * flat else ""),
+              Verdict.HOLDS if flat <= FLAT_H else Verdict.FAILS),
+        Claim("The masses of the two robots are almost identical at all times during "
+              "construction", "Sec. IV-B, Fig. 8(b)",
+              f"(max M - min M) / mean M after the first coverage: worst "
+              f"{max(r['spread_max'] for r in on):.3f}, 0.95 quantile "
+              f"{mean(on, 'spread_q95'):.3f} (mean over runs); without F_i: worst "
+              f"{max(r['spread_max'] for r in off):.3f}",
+              Verdict.HOLDS if mean(on, "spread_q95") <= EQUAL_MASSES else Verdict.FAILS),
+    )
+    return Section(
+        "fig7", "Figs. 7-8: construction in order",
+        f"`{STRUCTURE}` (the A-bridge grounded at its lower left node), {TEAM} + {TEAM}, "
+        f"`--order connected`, T_a = 5 s, {ctx.runs} seeds, each also without Eq. 12's F_i. "
+        f"\"Almost flat\": H at most {FLAT_H:g}; \"almost identical\": spread at most "
+        f"{EQUAL_MASSES:g} (this report's thresholds). {ctx.machine}.", claims,
+        ("fig7/fig7.png", "fig8/fig8.png", "fig8/fig8.csv", "fig7/run-s0"))
+
+
+def _snapshots(run_dir: Path, path: Path) -> None:
+    import tempfile
+
+    import imageio.v3 as iio
+
+    from trussim.render.runs import open_run
+    from trussim.render.topdown import snapshot
+
+    end = float(open_run(run_dir).summary["construction_time"])
+    with tempfile.TemporaryDirectory() as tmp:
+        frames = []
+        for k, t in enumerate((0.15 * end, 0.5 * end, end)):
+            png = Path(tmp) / f"{k}.png"
+            snapshot(run_dir, png, t=t, size=(640, 480))
+            frames.append(iio.imread(png)[..., :3])
+        iio.imwrite(path, np.concatenate(frames, axis=1))
+
+
+def _plot(r: dict, path: Path) -> None:
+    from matplotlib.figure import Figure
+
+    from trussim.render.figures import robot_colour, save_figure
+
+    fig = Figure(figsize=(11.0, 4.0), dpi=100)
+    ax = fig.add_subplot(1, 2, 1)
+    ax.plot(r["t"], r["H"], color="black", lw=1.0)
+    ax.set_title("(a) cost H")
+    ax.set_xlabel("time [s]")
+    ax.grid(alpha=0.3)
+    bx = fig.add_subplot(1, 2, 2)
+    for i in range(TEAM):
+        bx.plot(r["t"], r["masses"][:, i], color=robot_colour(i), lw=1.0,
+                label=f"assembler {i}")
+    bx.set_title("(b) masses M_i (normalised)")
+    bx.set_xlabel("time [s]")
+    bx.legend(fontsize=8)
+    bx.grid(alpha=0.3)
+    fig.tight_layout()
+    save_figure(fig, path)
