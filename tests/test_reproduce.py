@@ -87,8 +87,7 @@ def test_the_cost_recovery_after_a_failure():
 
 @pytest.mark.parametrize("args, match", [
     (("fig11",), "choose one of fig1, fig2"),
-    (("fig9",), "fig9: not reproduced yet; built so far: fig1, fig2, fig3, fig4, fig5, "
-                "fig6, fig7, fig8"),
+    (("fig9", "--world", "physics"), "fig9 is reproduced in the kinematic world so far"),
     (("fig1", "--world", "physics"), "fig1 is reproduced in the kinematic world so far"),
     (("fig1", "--runs", "0"), "--runs 0"),
 ])

@@ -17,10 +17,11 @@ from trussim.reproduce.context import Context
 from trussim.reproduce.report import Section, write_report
 
 PAPER = tuple(f"fig{k}" for k in range(1, 11))
-#: figure -> (module, function) of those built so far (the others are not reproduced yet)
+#: figure -> (module, function); one function may draw two figures (Figs. 5-6, 7-8)
 RUNNERS = {"fig1": ("fig1", "run"), "fig2": ("fig23", "run_fig2"),
            "fig3": ("fig23", "run_fig3"), "fig4": ("fig4", "run"), "fig5": ("fig56", "run"),
-           "fig6": ("fig56", "run"), "fig7": ("fig78", "run"), "fig8": ("fig78", "run")}
+           "fig6": ("fig56", "run"), "fig7": ("fig78", "run"), "fig8": ("fig78", "run"),
+           "fig9": ("fig9", "run"), "fig10": ("fig10", "run")}
 FIGURES = tuple(RUNNERS)
 WORLDS = {fig: ("kinematic",) for fig in FIGURES}
 MAX_RUNS = 1000
@@ -29,11 +30,8 @@ MAX_RUNS = 1000
 def figures_for(name: str) -> tuple[str, ...]:
     if name == "all":
         return FIGURES
-    if name not in PAPER:
-        raise ConfigError(f"reproduce {name!r}: choose one of {', '.join(PAPER)} or all")
     if name not in FIGURES:
-        raise ConfigError(f"reproduce {name}: not reproduced yet; built so far: "
-                          f"{', '.join(FIGURES)} (or all)")
+        raise ConfigError(f"reproduce {name!r}: choose one of {', '.join(FIGURES)} or all")
     return (name,)
 
 

@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import argparse
 
-from trussim.reproduce import FIGURES, PAPER
+from trussim.reproduce import FIGURES
 
 
 def add_command(subparsers, formatter_class=argparse.HelpFormatter) -> dict:
     rep = subparsers.add_parser(
         "reproduce", formatter_class=formatter_class,
         help="the paper's figures: PNG, data and a REPORT.md of claims and verdicts",
-        description=f"Reproduce a figure of Yun & Rus ({', '.join(PAPER)}; built so far: "
-                    f"{', '.join(FIGURES)}) or all of them into --out: each figure's PNG and "
-                    "CSV in a folder of its own, and its section of REPORT.md.")
+        description=f"Reproduce a figure of Yun & Rus ({', '.join(FIGURES)}) or all of them "
+                    "into --out: each figure's PNG and CSV in a folder of its own, and its "
+                    "section of REPORT.md (kinematic world so far).")
     rep.add_argument("figure", metavar="FIG", help="fig1 ... fig10, or all")
     rep.add_argument("--runs", default=10, help="seeds per configuration")
     rep.add_argument("--world", default="kinematic", help="kinematic or physics")
