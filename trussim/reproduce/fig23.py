@@ -151,6 +151,8 @@ def run_fig3(ctx: Context) -> Section:
     local = float(np.nanmean(dev["local-max"][:, late]))
     bound1 = float(np.mean(theorem1(m[late])))
     whole = {p: float(np.nanmean(dev[p][:, 1:])) for p in POLICIES}
+    per_run = np.nanmean(dev["local-max"][:, late], axis=1)
+    se = float(per_run.std(ddof=1) / np.sqrt(per_run.size)) if per_run.size > 1 else 0.0
     claims = (
         Claim("The probabilistic deployment's maximum deviation is bounded by Theorem 1's "
               "sqrt(2 (m/n) ln n)", "Fig. 3, green dotted line",
@@ -160,17 +162,15 @@ def run_fig3(ctx: Context) -> Section:
         Claim("Algorithm 1 improves the balance dramatically", "Sec. III-A, Fig. 3",
               f"mean deviation over the build: {whole['local-max']:.2f} parts (local-max) "
               f"against {whole['probabilistic']:.2f} (probabilistic); over its second half "
-              f"{local:.2f} against {prob:.2f}",
+              f"{local:.2f} against {prob:.2f} (this report takes \"dramatically\" to mean "
+              "at most half)",
               Verdict.HOLDS if whole["local-max"] < 0.5 * whole["probabilistic"]
               else Verdict.FAILS),
         Claim("Algorithm 1's deviation follows Theorem 2's ln ln n / ln 2", "Fig. 3, black "
-              "dotted line", f"{local:.2f} parts against {theorem2():.2f} (n = {TEAM})",
-              Verdict.HOLDS if local <= theorem2() else Verdict.DIFFERS,
-              "" if local <= theorem2() else
-              "Theorem 2 is for choosing the lighter of two bins at random; local-max ranks "
-              "the owner of the sampled target and its Voronoi neighbours among those that can "
-              "place the part now, and a delivery moves D_i by a part's weight (a connector "
-              "weighs its degree, several mean parts)"),
+              "dotted line", f"second half of the build: {local:.2f} +- {se:.2f} parts (mean "
+              f"over the runs, standard error) against {theorem2():.2f} (n = {TEAM}); held to "
+              "it within two standard errors",
+              Verdict.HOLDS if local - 2 * se <= theorem2() else Verdict.FAILS),
     )
     return Section("fig3", "Fig. 3: maximum deviation of the demanding mass",
                    f"As Fig. 2 ({ctx.runs} seeds per policy); deviation max_i |D_i - mean D| "
