@@ -201,7 +201,7 @@ def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = 
     folder = None if out is None else check_output_folder("--out", out)
     points = spec.points()
     check_points(points)
-    table = None if folder is None else ResultsTable(folder, spec)
+    table = None if folder is None else ResultsTable(folder, spec, str(out))
     have = {} if table is None else table.open()
     todo = [p for p in points if p.key not in have]
     total, rows = len(points), dict(have)

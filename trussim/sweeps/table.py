@@ -75,9 +75,10 @@ def _atomic_write(path: Path, text: str) -> None:
 
 
 class ResultsTable:
-    def __init__(self, folder: Path, spec: SweepSpec):
+    def __init__(self, folder: Path, spec: SweepSpec, shown: str | None = None):
         self.folder = folder
         self.spec = spec
+        self.shown = str(folder) if shown is None else shown  # (as the user gave it)
         self.rows: dict[str, Row] = {}
 
     def open(self) -> dict[str, Row]:
@@ -93,13 +94,13 @@ class ResultsTable:
                               "data (a structure by name or file, not a Truss)") from None
         if spec_file.exists():
             if spec_file.read_text(encoding="utf-8") != wanted:
-                raise ConfigError(f"--out {folder}: holds another sweep's results (its "
+                raise ConfigError(f"--out {self.shown}: holds another sweep's results (its "
                                   f"{SPEC} differs from this sweep's); choose a new folder, or "
                                   "run that sweep to resume it")
         else:
             stray = sorted(p.name for p in folder.iterdir())
             if stray:
-                raise ConfigError(f"--out {folder}: not a sweep folder: it holds "
+                raise ConfigError(f"--out {self.shown}: not a sweep folder: it holds "
                                   f"{stray[0]!r}; choose a new or empty folder")
             _atomic_write(spec_file, wanted)
         by_key = {p.key: p for p in self.spec.points()}
