@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from trussim.reproduce.context import Context
+from trussim.reproduce.pictures import run_end, snapshot_grid
 from trussim.reproduce.report import Claim, Section, Verdict
 
 STRUCTURE = "a-bridge"
@@ -62,7 +63,8 @@ def run(ctx: Context) -> Section:
         rows = list(pool.map(_build, range(ctx.runs)))
     run0 = folder / "run-s0"
     trussim.build(STRUCTURE, assemblers=TEAM, deliverers=TEAM, seed=0, out=run0)
-    _snapshots(run0, folder / "fig10.png")
+    end = run_end(run0)
+    snapshot_grid(run0, (0.25 * end, 0.6 * end, end), folder / "fig10.png", 3)
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
     w.writerow(["seed", "completed", "time", "every_assembler_placed_every_type"])
@@ -89,19 +91,3 @@ def run(ctx: Context) -> Section:
         f"`{STRUCTURE}` (connectors, side and diagonal links), {TEAM} + {TEAM}, kinematic, "
         f"{ctx.runs} seeds. Pictures: seed 0. {ctx.machine}.", claims,
         ("fig10/fig10.png", "fig10/fig10.csv", "fig10/run-s0"))
-
-
-def _snapshots(run_dir: Path, path: Path) -> None:
-    import imageio.v3 as iio
-
-    from trussim.render.runs import open_run
-    from trussim.render.topdown import snapshot
-
-    end = float(open_run(run_dir).summary["construction_time"])
-    with tempfile.TemporaryDirectory() as tmp:
-        frames = []
-        for k, t in enumerate((0.25 * end, 0.6 * end, end)):
-            png = Path(tmp) / f"{k}.png"
-            snapshot(run_dir, png, t=t, size=(640, 480))
-            frames.append(iio.imread(png)[..., :3])
-        iio.imwrite(path, np.concatenate(frames, axis=1))

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from trussim.reproduce.context import Context
+from trussim.reproduce.pictures import snapshot_grid
 from trussim.reproduce.report import Claim, Section, Verdict
 
 STRUCTURE = "a-bridge-plain"
@@ -67,7 +68,8 @@ def run(ctx: Context) -> Section:
     failed = [r for r in rows if r["fail"]]
     plain = {r["seed"]: r for r in rows if not r["fail"]}
     rec = [recovery(r["t"], r["H"]) for r in failed]
-    _snapshots(run0, folder / "fig5.png")
+    # (the paper's (a)-(c): before, just after and long after the failure)
+    snapshot_grid(run0, (FAIL_AT - 10.0, FAIL_AT + 5.0, FAIL_AT + 200.0), folder / "fig5.png", 3)
     _plot_cost(failed, six / "fig6.png")
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
@@ -101,23 +103,6 @@ def run(ctx: Context) -> Section:
         f"1`, {ctx.runs} seeds, each also built without the failure. Fig. 5: seed 0 before, "
         f"just after and long after the failure; Fig. 6: H over the builds. {ctx.machine}.",
         claims, ("fig5/fig5.png", "fig6/fig6.png", "fig6/fig6.csv", "fig5/run-s0"))
-
-
-def _snapshots(run_dir: Path, path: Path) -> None:
-    """Three top-down frames side by side, as the paper's (a)-(c)."""
-    import tempfile
-
-    import imageio.v3 as iio
-
-    from trussim.render.topdown import snapshot
-
-    with tempfile.TemporaryDirectory() as tmp:
-        frames = []
-        for k, t in enumerate((FAIL_AT - 10.0, FAIL_AT + 5.0, FAIL_AT + 200.0)):
-            png = Path(tmp) / f"{k}.png"
-            snapshot(run_dir, png, t=t, size=(640, 480))
-            frames.append(iio.imread(png)[..., :3])
-        iio.imwrite(path, np.concatenate(frames, axis=1))
 
 
 def _plot_cost(failed: list[dict], path: Path) -> None:

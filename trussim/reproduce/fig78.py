@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from trussim.reproduce.context import Context
+from trussim.reproduce.pictures import run_end, snapshot_grid
 from trussim.reproduce.report import Claim, Section, Verdict
 
 STRUCTURE = "a-bridge-corner"
@@ -56,7 +57,8 @@ def run(ctx: Context) -> Section:
     run0 = seven / "run-s0"
     trussim.build(STRUCTURE, assemblers=TEAM, deliverers=TEAM, order="connected", seed=0,
                   out=run0)
-    _snapshots(run0, seven / "fig7.png")
+    end = run_end(run0)
+    snapshot_grid(run0, (0.15 * end, 0.5 * end, end), seven / "fig7.png", 3)
     on = [r for r in rows if r["feed_forward"]]
     off = [r for r in rows if not r["feed_forward"]]
     _plot(on[0], eight / "fig8.png")
@@ -104,24 +106,6 @@ def run(ctx: Context) -> Section:
         f"\"Almost flat\": H at most {FLAT_H:g}; \"almost identical\": spread at most "
         f"{EQUAL_MASSES:g} (this report's thresholds). {ctx.machine}.", claims,
         ("fig7/fig7.png", "fig8/fig8.png", "fig8/fig8.csv", "fig7/run-s0"))
-
-
-def _snapshots(run_dir: Path, path: Path) -> None:
-    import tempfile
-
-    import imageio.v3 as iio
-
-    from trussim.render.runs import open_run
-    from trussim.render.topdown import snapshot
-
-    end = float(open_run(run_dir).summary["construction_time"])
-    with tempfile.TemporaryDirectory() as tmp:
-        frames = []
-        for k, t in enumerate((0.15 * end, 0.5 * end, end)):
-            png = Path(tmp) / f"{k}.png"
-            snapshot(run_dir, png, t=t, size=(640, 480))
-            frames.append(iio.imread(png)[..., :3])
-        iio.imwrite(path, np.concatenate(frames, axis=1))
 
 
 def _plot(r: dict, path: Path) -> None:

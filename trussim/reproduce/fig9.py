@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from trussim.reproduce.context import Context
+from trussim.reproduce.pictures import run_end, snapshot_grid
 from trussim.reproduce.report import Claim, Section, Verdict
 
 SOURCE, TARGET = "a-bridge", "m-bridge"
@@ -89,20 +90,10 @@ def run(ctx: Context) -> Section:
 def _pictures(run_dir: Path, folder: Path) -> None:
     """(a) the A at the start, with the parts to come out, (d-f) the reconfiguration; the
     difference density and its partition (Fig. 9(c)) apart."""
-    import imageio.v3 as iio
-
     from trussim.render.plots import plot_run
-    from trussim.render.runs import open_run
-    from trussim.render.topdown import snapshot
 
-    end = float(open_run(run_dir).summary["construction_time"])
+    end = run_end(run_dir)
+    snapshot_grid(run_dir, (0.0, 0.3 * end, 0.7 * end, end), folder / "fig9.png", 2)
     with tempfile.TemporaryDirectory() as tmp:
-        frames = []
-        for k, t in enumerate((0.0, 0.3 * end, 0.7 * end, end)):
-            png = Path(tmp) / f"{k}.png"
-            snapshot(run_dir, png, t=t, size=(640, 480))
-            frames.append(iio.imread(png)[..., :3])
-        iio.imwrite(folder / "fig9.png", np.concatenate(
-            [np.concatenate(frames[:2], axis=1), np.concatenate(frames[2:], axis=1)], axis=0))
         plot_run(run_dir, Path(tmp) / "plots")
         shutil.copy(Path(tmp) / "plots" / "difference.png", folder / "difference.png")
