@@ -209,13 +209,8 @@ class PartLedger:
         """Every slot of the goal filled, and (a reconfiguration) no other, every part that
         came out put away (in a slot or the depot). A part a deliverer took from the depot
         does not count: as in a build from nothing, one fetched as the last slot filled
-        leaves the structure finished (the portal's reconfiguration once ended 'unfinished'
-        with such a pick-up 0.2 s after its last placement)."""
-        if not np.array_equal(self.slot_placed, self.goal):
-            return False
-        if not self.rebuilding:
-            return True
-        return not self._out
+        leaves the structure finished."""
+        return bool(np.array_equal(self.slot_placed, self.goal)) and not self._out
 
     def work_total(self) -> int:
         """Slots to fill, and (a reconfiguration) to empty."""

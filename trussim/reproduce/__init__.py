@@ -54,7 +54,7 @@ def reproduce(name: str, out: str | Path, *, runs: int = 10, world: str = "kinem
     ctx = Context(folder, runs, world, workers, machine_line())
     sections: list[Section] = []
     # (figures drawn by one run, Figs. 5 and 6, run once)
-    for fig in dict.fromkeys(figs, None):
+    for fig in figs:
         if any(RUNNERS[fig] == RUNNERS[s.fig] for s in sections):
             continue
         t0 = time.perf_counter()

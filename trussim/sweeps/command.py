@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from trussim.sweeps.engine import Engine, default_workers, run_sweep
+from trussim.sweeps.engine import default_workers, run_sweep
 from trussim.sweeps.spec import PARAMETERS, SweepSpec, from_flags, load_spec
 
 EPILOG = (f"parameters: {', '.join(PARAMETERS)} (the build's, in Python's spelling; "
@@ -48,14 +48,10 @@ def add_command(subparsers, formatter_class=argparse.HelpFormatter) -> dict:
 
 def _sweep(args, out) -> int:
     from trussim.checks import int_from_text
-    from trussim.errors import ConfigError
     from trussim.progress import SweepLine
 
     spec = load_spec(args.file) if args.file is not None else SweepSpec()
     spec = from_flags(args.set, args.grid, args.list, args.seeds, base=spec)
-    engines = {e.value for e in Engine}
-    if args.engine not in engines:
-        raise ConfigError(f"--engine {args.engine!r}: choose one of {', '.join(sorted(engines))}")
     workers = None if args.workers is None else int_from_text(args.workers)
     line = None if args.quiet else SweepLine(sys.stderr)
     try:
