@@ -225,7 +225,8 @@ class EqualMassCoverage:
         # as they do right after deployment beside the depot.
         local = float(np.prod(masses))
         if obs.rate is None:
-            velocity = p.gain * local * J / (J @ J + (p.lam * local) ** 2)
+            scale = J @ J + (p.lam * local) ** 2
+            velocity = p.gain * local * J / scale if scale > 0.0 else self._into_site(obs)
             feed_forward = 0.0
         else:
             velocity, feed_forward = self._tracking(obs, cell, masses, J, local, unit)
@@ -247,6 +248,15 @@ class EqualMassCoverage:
                                         or imbalance < p.settle_imbalance)
         return CoverageCommand(velocity, J, own, settled, feed_forward,
                                feed_forward - float(J @ velocity))
+
+    def _into_site(self, obs: CoverageObservation) -> np.ndarray:
+        """A robot whose region is empty (it stands outside Q, beyond robots nearer to every
+        point of it) has no gradient: Eq. 7 is 0/0. It drives straight towards Q, at top
+        speed, until it holds a region (its own position and Q are all it needs)."""
+        site = self.density.site
+        gap = np.clip(obs.position, site.lower, site.upper) - obs.position
+        far = math.sqrt(gap @ gap)
+        return gap * (self.params.max_speed / far) if far > 0.0 else np.zeros_like(gap)
 
     def _tracking(self, obs: CoverageObservation, cell: Cell, masses: np.ndarray,
                   J: np.ndarray, local: float, unit: float) -> tuple[np.ndarray, float]:
@@ -277,6 +287,8 @@ class EqualMassCoverage:
             said = {h.id: h.cost_rate for h in obs.heard}
             others = sum(said.get(j, 0.0) for j in cell.neighbours)
             gain = max(gain, (lam2 * feed_forward + others * (jj + lam2)) / jj)
+        if jj + lam2 == 0.0:
+            return self._into_site(obs), feed_forward
         return J * (gain + feed_forward) / (jj + lam2), feed_forward
 
 

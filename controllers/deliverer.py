@@ -7,7 +7,19 @@ virtual centre is nearest t) for its own and its Voronoi neighbours' demand:
 
 - `local-max`: it chooses the largest demanding mass among the owner and the owner's
   neighbours (from their broadcasts; never a global argmax);
-- `probabilistic`: the owner only (balls into bins, Theorem 1).
+- `probabilistic`: the owner only (balls into bins, Theorem 1);
+- `local-travel` (beyond the paper, which suggests it for a small T_a, Sec. III-B): the
+  candidates of `local-max`, ranked by demanding mass less the travel the choice costs: the
+  leg from the target x to robot j, l_j = |x - p_j|, costs one part's mass (phi_t's mean
+  part weight) per `metres_per_assembly` (speed x T_a, the distance a robot covers in one
+  assembly time), so a detour that takes as long as an assembly is worth one part of
+  demand. It also asks t's owner by radio as soon as it can be sure who that is (no robot
+  out of its hearing could own t), and drives straight to the robot it chose: the trip via t
+  was a detour. (Counting the way back to the depot too, |p_j - depot|, sent the parts to
+  the robots in front and starved the rest: a-bridge 10 + 40 robots, T_a = 1 s, 22 % slower
+  than `local-max` over 4 seeds, where the leg alone is 11 % faster. Without asking from
+  afar the leg alone changed Fig. 4's grid by under 1 %: the neighbours of t's owner stand
+  about as far from t as each other.)
 
 It promises the part to the chosen robot, goes to it, and hands the part over only if that
 robot can place it now; otherwise it offers it to the next candidate by demand. With no
@@ -49,7 +61,7 @@ from trussim.controllers.reveal import RevealedDensity, remember_starts
 from trussim.errors import ConfigError
 from trussim.models.density import Density
 
-POLICIES = ("local-max", "probabilistic")
+POLICIES = ("local-max", "probabilistic", "local-travel")
 MEET_TOLERANCE = 0.3
 """m: a deliverer that arrived where it was sent to meet an assembler is there even if the
 assembler's reported position has moved this little since."""
@@ -70,10 +82,14 @@ class DelivererAgent:
                  depot: np.ndarray, policy: str, rng: np.random.Generator,
                  max_retries: int = 3, patience: float = PATIENCE,
                  depot_patience: float = DEPOT_PATIENCE, reveal: RevealedDensity | None = None,
-                 rebuild: RebuildPlan | None = None):
+                 rebuild: RebuildPlan | None = None, metres_per_assembly: float = 1.0,
+                 hearing: float = 0.0):
         """`reveal`: construction in order; targets are drawn from the revealed phi_t as
         this robot knows it (the placements and tasks it has heard of). `rebuild`: a
-        reconfiguration (`controllers.rebuild`): parts come from the structure too."""
+        reconfiguration (`controllers.rebuild`): parts come from the structure too.
+        `metres_per_assembly`: `local-travel`'s exchange rate of travel against demand (0:
+        the nearest candidate first); `hearing`: its communication range, within which
+        `local-travel` asks a target's owner without driving to the target first."""
         if policy not in POLICIES:
             raise ConfigError(f"unknown delivery policy {policy!r}; choose one of "
                               f"{', '.join(POLICIES)}")
@@ -82,6 +98,8 @@ class DelivererAgent:
         self.types = part_types
         self.depot = np.array(depot, dtype=float)
         self.policy = policy
+        self.metres_per_assembly = float(metres_per_assembly)
+        self.hearing = float(hearing)
         self.rng = rng
         self.max_retries = max_retries
         self.patience = patience
@@ -142,20 +160,52 @@ class DelivererAgent:
         return (owner, *(j for j in heard[owner].neighbours if j in heard))
 
     def pick(self, part_type: str, candidates: tuple[int, ...],
-             heard: dict[int, AssemblerBroadcast], exclude: frozenset[int] = frozenset()
-             ) -> int | None:
+             heard: dict[int, AssemblerBroadcast], exclude: frozenset[int] = frozenset(),
+             position: np.ndarray | None = None) -> int | None:
         """Largest demanding mass D_i (all types: the quantity Algorithm 1 balances) first,
         then the demand for this part's type, then the lower id, among the candidates that
         can place the part now. (Ranking by the type's demand first kept the total less
-        balanced: mean max deviation 3.44 against 3.24 parts over 10 seeds of a-bridge.)"""
+        balanced: mean max deviation 3.44 against 3.24 parts over 10 seeds of a-bridge.)
+        `local-travel` ranks by D_i less the travel from `position` (see the module)."""
         u = self.types.index(part_type)
         exclude = exclude | self._stuck
-        ranked = sorted((j for j in candidates if j in heard and j not in exclude),
-                        key=lambda j: (-heard[j].total_demand, -heard[j].demand[u], j))
+        pool = [j for j in candidates if j in heard and j not in exclude]
+        if self.policy == "local-travel" and position is not None:
+            per_metre = (float(self.density.weights.mean()) / self.metres_per_assembly
+                         if self.metres_per_assembly > 0.0 else None)
+            ranked = sorted(pool, key=lambda j: (
+                *self._travel_score(heard[j], position, per_metre), -heard[j].demand[u], j))
+        else:
+            ranked = sorted(pool, key=lambda j: (-heard[j].total_demand, -heard[j].demand[u],
+                                                 j))
         for j in ranked:
             if heard[j].placeable[u] > 0:
                 return j
         return None
+
+    def _owner_known(self, obs: DelivererObservation,
+                     heard: dict[int, AssemblerBroadcast]) -> bool:
+        """`local-travel` asks t's owner as soon as it knows who that is, from wherever it
+        is: the nearest centre it hears is t's owner for sure when no robot it cannot hear
+        could be nearer, i.e. |c_j - t| + |t - x| is within its hearing range."""
+        if self.policy != "local-travel" or self.hearing <= 0.0:
+            return False
+        owner = self.owner_of(self.target, heard)
+        if owner is None:
+            return False
+        reach = float(np.linalg.norm(heard[owner].centre - self.target)
+                      + np.linalg.norm(self.target - obs.position))
+        return reach <= self.hearing
+
+    @staticmethod
+    def _travel_score(b: AssemblerBroadcast, position: np.ndarray, per_metre: float | None
+                      ) -> tuple[float, ...]:
+        """Sort key, smallest first: -(D_j - w l_j), or (T_a = 0: w None) the travel, then
+        -D_j."""
+        travel = float(np.linalg.norm(b.position - position))
+        if per_metre is None:
+            return (travel, -b.total_demand)
+        return (-(b.total_demand - per_metre * travel),)
 
     def choose_type(self, stock: tuple[int, ...], candidates: tuple[int, ...],
                     heard: dict[int, AssemblerBroadcast]) -> str | None:
@@ -266,11 +316,13 @@ class DelivererAgent:
                 return Command(goal=goal, action=action, target=target,
                                messages=tuple(messages))
 
-        if self.state is DelivererState.TO_TARGET and reached(obs, self.target):
+        if self.state is DelivererState.TO_TARGET and (reached(obs, self.target)
+                                                        or self._owner_known(obs, heard)):
             self._target_fresh = False
             self.last_heard = heard
             self.candidates = self.candidates_at(self.target, heard)
-            self.chosen = self.pick(obs.carrying, self.candidates, heard, exclude=self._passed)
+            self.chosen = self.pick(obs.carrying, self.candidates, heard, exclude=self._passed,
+                                    position=obs.position)
             if self.chosen is not None:
                 messages.append((self.chosen, Promise(self.id, obs.carrying)))
                 self.state = DelivererState.TO_ASSEMBLY
@@ -308,7 +360,7 @@ class DelivererAgent:
             messages.append((self.chosen, Promise(self.id, obs.carrying, cancel=True)))
             self._watch = None
             nxt = self.pick(obs.carrying, self.candidates, heard,
-                            exclude=self._passed | {self.chosen})
+                            exclude=self._passed | {self.chosen}, position=obs.position)
             self.chosen = nxt
             if nxt is None:
                 self._give_up_or_retry(obs.carrying)

@@ -102,6 +102,8 @@ class KinematicConfig:
     alpha: float = 1.0
     #: s from the start of the run: the new target of a build given a `switch` is given then
     switch_at: float | None = None
+    #: Eq. 12's feed-forward F_i in construction in order (False: the ablation of Fig. 8)
+    feed_forward: bool = True
 
     def __post_init__(self) -> None:
         checks = {
@@ -356,7 +358,8 @@ class KinematicWorld:
         self.density = (target_density(truss, config.dim) if (rebuild or switch) is None
                         else switch.source_density(config.dim) if switch is not None
                         else rebuild.difference_density(config.dim, config.alpha))
-        params = coverage_params or CoverageParams(max_speed=config.speed)
+        params = coverage_params or CoverageParams(max_speed=config.speed,
+                                                   feed_forward=config.feed_forward)
         if coverage is not None and not (
                 coverage.params == params and coverage.n_robots == config.assemblers
                 and same_density(coverage.density, self.density)):
@@ -441,7 +444,9 @@ class KinematicWorld:
                       for i in range(na)]
         deliverers = [DelivererAgent(j, self.density, self.types, self.depot, cfg.policy,
                                      seeds[j], cfg.max_retries, reveal=self.reveal,
-                                     rebuild=self.plan)
+                                     rebuild=self.plan,
+                                     metres_per_assembly=cfg.speed * cfg.assembly_time,
+                                     hearing=cfg.comm_range)
                       for j in range(nd)]
         bodies = [_Assembler(_Mover(initial[i].copy())) for i in range(na)]
         d_movers = [_Mover(self.depot.copy()) for _ in range(nd)]

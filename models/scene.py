@@ -94,10 +94,32 @@ with 0.9999 it is 0.11 mm (0.18 mm, 0.04 mm). The time constant is the 2 * dt mi
 PART_WELD_INVWEIGHT_ROT = 10.0
 """Rotational ``body_invweight0`` of every part, 1/(kg m^2): see :func:`stiffen_part_welds`."""
 ROBOT_SPACING = 1.0
+MIN_ROBOT_SPACING = 0.62
+"""Closest the assembler row may stand (m): two base radii (0.3 m) and 2 cm between."""
 ASSEMBLER_STANDOFF = 0.7
 """Default assembler row: this far in front (-y) of the structure (m)."""
 
 Pose2D = tuple[float, float, float]
+
+
+def assembler_spacing(truss: Truss, n: int) -> float:
+    """The assembler row's spacing: 1 m, or closer where a 1 m row would stand its end
+    robots so far out that no point of Q is nearer to them than to their neighbours (an empty
+    region, where Eq. 7 has no gradient to follow). Robot 0's region ends at its bisector with
+    robot 1, (n - 2) / 2 spacings from the row's middle, which is Q's; a row that cannot give
+    every robot a region with its bases clear of each other is refused."""
+    from trussim.models.density import target_density
+
+    site = target_density(truss, 2).site
+    width = float(site.upper[0] - site.lower[0])
+    if n <= 2 or (n - 2) * ROBOT_SPACING < width:
+        return ROBOT_SPACING
+    spacing = width / (n - 1)
+    if spacing < MIN_ROBOT_SPACING:
+        raise SceneError(f"{n} assemblers do not fit in a row beside {truss.name!r}: its site "
+                         f"is {width:.2f} m wide and their bases need {MIN_ROBOT_SPACING:g} m "
+                         f"each; at most {int(width / MIN_ROBOT_SPACING) + 1} assemblers")
+    return spacing
 
 
 @dataclass(frozen=True)
@@ -117,10 +139,11 @@ class SpawnPoses:
         y_asm = y_min - ASSEMBLER_STANDOFF
         y_dlv = y_min - FRONT_GAP + STAGING_DISTANCE
 
-        def row(n: int, y: float, yaw: float) -> tuple[Pose2D, ...]:
-            return tuple((cx + (i - (n - 1) / 2.0) * ROBOT_SPACING, y, yaw) for i in range(n))
+        def row(n: int, y: float, yaw: float, spacing: float) -> tuple[Pose2D, ...]:
+            return tuple((cx + (i - (n - 1) / 2.0) * spacing, y, yaw) for i in range(n))
 
-        return cls(row(n_assemblers, y_asm, math.pi / 2), row(n_deliverers, y_dlv, -math.pi / 2))
+        return cls(row(n_assemblers, y_asm, math.pi / 2, assembler_spacing(truss, n_assemblers)),
+                   row(n_deliverers, y_dlv, -math.pi / 2, ROBOT_SPACING))
 
 
 @dataclass(frozen=True)

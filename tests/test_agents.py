@@ -261,3 +261,46 @@ def test_deliverer_asks_for_another_type_when_the_depot_gives_none(truss):
     d3.state = DelivererState.TO_SOURCE
     assert d3.step(obs(W + 1.0)).target == "connector"
     assert d.depot_patience == W
+
+
+def test_local_travel_weighs_demand_against_the_leg(truss):
+    """Robot 1 needs 2 parts' mass more than robot 2 but stands 3 m further from where the
+    deliverer stands: with 1 m covered per assembly the leg costs 3 parts (robot 2 wins);
+    with 10 m it costs 0.3 parts (robot 1 wins); with T_a = 0 the nearest wins; local-max
+    always takes robot 1."""
+    density = target_density(truss)
+    w = float(density.weights.mean())
+    here = np.array([0.0, 0.0])
+    heard = {1: bc(1, [4.0, 0.0], (3 * w, 0.0, 0.0), (1, 0, 0), (2,)),
+             2: bc(2, [1.0, 0.0], (w, 0.0, 0.0), (1, 0, 0), (1,))}
+
+    def chosen(policy, reach):
+        agent = DelivererAgent(0, density, TYPES, np.array([0.0, -1.0]), policy,
+                               np.random.default_rng(0), metres_per_assembly=reach)
+        return agent.pick("connector", (1, 2), heard, position=here)
+
+    assert chosen("local-travel", 1.0) == 2
+    assert chosen("local-travel", 10.0) == 1
+    assert chosen("local-travel", 0.0) == 2
+    assert chosen("local-max", 1.0) == chosen("local-max", 0.0) == 1
+
+
+def test_local_travel_asks_the_owner_from_afar_only_when_it_must_be_the_owner(truss):
+    """Heard centre 1 m from t, t 3 m away: within a 5 m hearing no unheard robot can be
+    nearer to t (it would be within 5 m, hence heard); within 3.5 m one could be."""
+    density = target_density(truss)
+    obs = DelivererObservation(id=0, time=0.0, position=np.array([0.0, 0.0]), goal=None,
+                               arrived=True, carrying="connector", at_depot=False,
+                               depot_stock=None, heard=())
+    heard = {4: bc(4, [3.0, 1.0], (1.0, 0.0, 0.0), (1, 0, 0), ())}
+
+    def known(policy, hearing):
+        agent = DelivererAgent(0, density, TYPES, np.zeros(2), policy,
+                               np.random.default_rng(0), hearing=hearing)
+        agent.target = np.array([3.0, 0.0])
+        return agent._owner_known(obs, heard)
+
+    assert known("local-travel", 5.0)
+    assert not known("local-travel", 3.5)
+    assert not known("local-max", 5.0)
+    assert known("local-travel", 4.0)  # (|c - t| + |t - x| = 4 m: just within)

@@ -419,3 +419,10 @@ def test_construction_in_order_refuses_what_it_cannot_reveal(tmp_path, flags, na
                              "--out", "run", "--json")
     assert_refused(code, out, err, names)
     assert listing(tmp_path) == []
+
+
+def test_the_cli_offers_every_delivery_policy():
+    from trussim.cli import POLICY_CHOICES
+    from trussim.controllers.deliverer import POLICIES
+
+    assert POLICY_CHOICES == POLICIES

@@ -210,3 +210,19 @@ def test_importing_the_brains_loads_no_world_and_no_mujoco():
             "print(bad); sys.exit(1 if bad else 0)")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_a_robot_with_an_empty_region_drives_into_q():
+    """Robot 0 stands outside Q behind robot 1, which is nearer to every point of Q: its
+    region is empty and Eq. 7 is 0/0. It heads straight for Q at top speed instead."""
+    density = target_density(load_structure("a-bridge-3d"), 2)
+    ctrl = EqualMassCoverage(density, 2)
+    lo = density.site.lower
+    inside = np.array([lo[0] + 0.3, lo[1] + 0.2])
+    outside = np.array([lo[0] - 2.0, lo[1] + 0.2])
+    obs = CoverageObservation(0, outside, (Heard(1, inside, 1.0),))
+    assert ctrl.region(obs).mass == 0.0
+    v = ctrl.command(obs).velocity
+    assert np.all(np.isfinite(v))
+    assert np.allclose(v, [ctrl.params.max_speed, 0.0])
+    assert not ctrl.command(obs).settled

@@ -1,6 +1,8 @@
 """Construction in order in both worlds: every placement joined to the ground when it is
 made, the partition following the revealed density, and a failure survived."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from physics_case import STRUCTURE as PORTAL
@@ -110,3 +112,20 @@ def test_an_ordered_physics_build_welds_every_part_to_what_stands(tmp_path):
     assert summary["completed"] and summary["order"] == "connected"
     events = read_events(tmp_path / "run" / "events.jsonl")
     assert _connected_placements(load_structure(PORTAL), events) == []
+
+
+def test_feed_forward_false_reaches_either_world_s_controller():
+    """`feed_forward=False` (the ablation of Figs. 7-8, a sweep parameter) turns F_i off in the
+    kinematic coverage parameters and in the physics control parameters, and nothing else."""
+    from trussim.api import plan_build
+
+    kin = plan_build("a-bridge-corner", order="connected", feed_forward=False)
+    assert kin.config.feed_forward is False
+    world = KinematicWorld(kin.truss, kin.config, np.random.default_rng(0))
+    assert world.coverage.params.feed_forward is False
+    phys = plan_build("a-bridge-3d", world="physics", order="connected", feed_forward=False)
+    assert phys.config.params.control.feed_forward is False
+    on = plan_build("a-bridge-3d", world="physics", order="connected")
+    assert phys.config.params == dataclasses.replace(
+        on.config.params, control=dataclasses.replace(on.config.params.control,
+                                                      feed_forward=False))

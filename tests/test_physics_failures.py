@@ -161,3 +161,21 @@ def test_a_spare_replaces_a_part_lost_with_a_failed_deliverer():
     lost_type = world.ledger.part_type[by_robot["deliverer0"]["lost_part"]]
     of_type = world.ledger.part_type == lost_type
     assert placed[of_type].sum() == (world.ledger.slot_type == lost_type).sum()
+
+
+def test_a_placement_just_before_a_failure_is_heard_by_the_neighbours():
+    """Assembler 0 decides on a placement it has just finished and fails 0.01 s later, before
+    the others' next decision: what it said then is still heard, so the neighbours know the
+    slot is filled (cut off at once, such a slot was later placed again by the robot that
+    took the region over: a ConservationError in a-bridge-3d 4 + 4, seed 1, --fail
+    assembler:1@900)."""
+    world = _world(max_time=1500.0)
+    _until(world, lambda w: w.a_bodies[0].placed_slot is not None)
+    slot = world.a_bodies[0].placed_slot
+    while world.a_bodies[0].placed_slot is not None:  # (until its agent has decided on it)
+        runner._round(world)
+    world.fail_robot("assembler0", at=world.senses.t + 0.01)
+    for _ in range(50):  # (a few decisions: agents at 10 Hz, rounds at 50 Hz)
+        runner._round(world)
+    assert 0 in world.quiet
+    assert all(slot in a.known_placed for a in world.assembler_agents[1:])

@@ -30,6 +30,17 @@ def test_a_figure_run_again_replaces_only_its_section(tmp_path):
     assert text.index("fig1 title") < text.index("fig4 title")  # (the paper's order)
 
 
+def test_physics_rows_follow_their_figure_and_beyond_comes_last(tmp_path):
+    from trussim.reproduce import SECTIONS
+
+    write_report(tmp_path, [_section("team", "t"), _section("fig1-physics", "p")], SECTIONS)
+    write_report(tmp_path, [_section("fig1", "k"), _section("fig10-physics", "q")], SECTIONS)
+    text = (tmp_path / REPORT).read_text()
+    order = [text.index(f"{f} title") for f in ("fig1", "fig1-physics", "fig10-physics",
+                                                 "team")]
+    assert order == sorted(order)
+
+
 def test_fig1_writes_its_picture_data_and_claims(tmp_path, capsys):
     assert main(["reproduce", "fig1", "--runs", "1", "--out", str(tmp_path)]) == 0
     assert "report:" in capsys.readouterr().out
@@ -87,8 +98,9 @@ def test_the_cost_recovery_after_a_failure():
 
 @pytest.mark.parametrize("args, match", [
     (("fig11",), "choose one of fig1, fig2"),
-    (("fig9", "--world", "physics"), "fig9 is reproduced in the kinematic world so far"),
-    (("fig1", "--world", "physics"), "fig1 is reproduced in the kinematic world so far"),
+    (("fig2", "--world", "physics"), "fig2 is reproduced in the kinematic world so far"),
+    (("fig4", "--world", "physics"), "fig4 is reproduced in the kinematic world so far"),
+    (("fig1", "--world", "moon"), "--world"),
     (("fig1", "--runs", "0"), "--runs 0"),
 ])
 def test_bad_reproductions_are_refused(tmp_path, capsys, args, match):
@@ -97,4 +109,55 @@ def test_bad_reproductions_are_refused(tmp_path, capsys, args, match):
     assert not (tmp_path / "r").exists()
     with pytest.raises(ConfigError):
         reproduce(args[0], tmp_path / "r", runs=0 if "0" in args else 1,
-                  world="physics" if "physics" in args else "kinematic")
+                  world=args[args.index("--world") + 1] if "--world" in args else "kinematic")
+
+
+@pytest.mark.slow
+def test_the_physics_row_of_fig1_runs_through_a_resumable_sweep(tmp_path, capsys):
+    """Three short MuJoCo builds (4, 6 and 8 assemblers), their run folders kept: the claims
+    come from those folders, and a second run resumes without building again."""
+    out = tmp_path / "r"
+    assert main(["reproduce", "fig1", "--world", "physics", "--runs", "1", "--out",
+                 str(out)]) == 0
+    rows = list(csv.DictReader((out / "fig1" / "fig1-physics.csv").read_text().splitlines()))
+    assert [int(r["robots"]) for r in rows] == [4, 6, 8]
+    assert max(float(r["relative_spread"]) for r in rows) < 0.05
+    runs = sorted((out / "fig1" / "physics-sweep" / "runs").iterdir())
+    assert len(runs) == 3 and all((r / "states.npz").exists() for r in runs)
+    assert (out / "fig1" / "fig1-physics-frame.png").stat().st_size > 10_000
+    text = (out / REPORT).read_text()
+    assert "<!-- fig1-physics -->" in text and text.count("| **holds** |") == 3
+    stamp = [r.stat().st_mtime_ns for r in runs]
+    assert main(["reproduce", "fig1", "--world", "physics", "--runs", "1", "--out",
+                 str(out)]) == 0
+    assert [r.stat().st_mtime_ns for r in runs] == stamp  # (resumed: nothing built again)
+
+
+def test_the_smallest_team_within_a_budget_and_the_knee():
+    from trussim.reproduce import team
+
+    mean = {(na, nd): 1000.0 / na + 400.0 / nd for na in team.ASSEMBLERS
+            for nd in team.DELIVERERS}
+    # (within 600 s: 3 + 2 takes 533 s; no team of 4 robots is within it, 2 + 2 takes 700)
+    assert team.smallest_team(mean, 600.0) == (3, 2)
+    assert team.smallest_team(mean, 800.0) == (2, 2)
+    assert team.smallest_team(mean, 10.0) is None
+    # (N_a = 10: the fastest is 100 + 20 = 120 s; within 10 %, 132 s, from 400/nd <= 32)
+    assert team.knee_of(mean, 10) == 16
+
+
+def _write_many(args) -> None:
+    folder, fig = args
+    from trussim.reproduce import SECTIONS
+
+    for k in range(30):
+        write_report(folder, [_section(fig, f"{fig}-{k}")], SECTIONS)
+
+
+def test_two_reproductions_into_one_folder_keep_both_sections(tmp_path):
+    import multiprocessing
+
+    with multiprocessing.get_context("fork").Pool(2) as pool:
+        pool.map(_write_many, [(tmp_path, "fig5"), (tmp_path, "team")])
+    text = (tmp_path / REPORT).read_text()
+    assert "| fig5-29 |" in text and "| team-29 |" in text

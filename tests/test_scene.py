@@ -401,3 +401,23 @@ def test_spares_rest_in_the_depot_after_the_slots_parts(truss):
     assert len(layout.body) == len(keys) and len(layout.slot_pos) == n
     with pytest.raises(SceneError, match="spare"):
         build_scene(truss, 1, 1, spares=-1)
+
+
+def test_the_assembler_row_gives_every_robot_a_region_or_is_refused():
+    """1 m apart while that leaves every assembler some of Q (4 and 6 stand as they always
+    did); 8 close up to fit a-bridge-3d's 4.4 m site; 9 cannot stand clear of each other."""
+    from trussim.controllers.voronoi import team_cells
+    from trussim.models.density import target_density
+    from trussim.models.scene import MIN_ROBOT_SPACING, SpawnPoses, assembler_spacing
+
+    truss = load_structure("a-bridge-3d")
+    density = target_density(truss, 2)
+    assert assembler_spacing(truss, 4) == assembler_spacing(truss, 6) == 1.0
+    assert MIN_ROBOT_SPACING <= assembler_spacing(truss, 8) < 1.0
+    for n in (4, 6, 8):
+        xy = np.array([p[:2] for p in SpawnPoses.default(truss, n, 2).assemblers])
+        cells = team_cells(density, xy, [np.array([j for j in range(n) if j != i])
+                                         for i in range(n)])
+        assert min(c.mass for c in cells) > 0.0, n
+    with pytest.raises(SceneError, match="at most 8 assemblers"):
+        assembler_spacing(truss, 9)

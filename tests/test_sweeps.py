@@ -78,6 +78,33 @@ def test_every_row_is_the_single_build(tmp_path):
     assert {"seed", "construction_time", "deliverers", "completed"} <= set(header)
 
 
+def test_a_sweep_that_keeps_run_folders_writes_each_builds_own(tmp_path, capsys):
+    """Kept run folders hold what `trussim build --out` writes for the point, bit for bit
+    (the group's shared coverage brain changes nothing), and the row names its folder."""
+    spec = SweepSpec({"structure": "a-bridge", "assemblers": 2},
+                     (("assembly_time", (1.0, 5.0)),), (), (3,), keep_runs=True)
+    rows = run_sweep(spec, tmp_path / "s", workers=1)
+    assert [r.summary["run"] for r in rows] == ["runs/000000", "runs/000001"]
+    for r in rows:
+        alone = tmp_path / f"alone-{r.point.index}"
+        trussim.build("a-bridge", assemblers=2, assembly_time=r.point.params["assembly_time"],
+                      seed=3, out=alone)
+        for name in ("summary.json", "events.jsonl", "trace.npz"):
+            assert (tmp_path / "s" / r.summary["run"] / name).read_bytes() == \
+                (alone / name).read_bytes(), name
+    assert json.loads((tmp_path / "s" / "spec.json").read_text())["keep_runs"] is True
+    header = (tmp_path / "s" / "results.csv").read_text().splitlines()[0].split(",")
+    assert "run" in header
+    # the same sweep from the CLI, resumed: nothing runs again, the table is the same
+    before = (tmp_path / "s" / "results.csv").read_text()
+    assert main(["sweep", "--set", "structure=a-bridge", "--set", "assemblers=2", "--grid",
+                 "assembly_time=1.0,5.0", "--seeds", "3", "--keep-runs", "--quiet",
+                 "--out", str(tmp_path / "s")]) == 0
+    assert (tmp_path / "s" / "results.csv").read_text() == before
+    with pytest.raises(ConfigError, match="keep_runs"):
+        run_sweep(spec, None)
+
+
 def _sweep_cli(out: Path) -> list[str]:
     return [sys.executable, "-m", "trussim.cli", "sweep", "--set", "structure=a-bridge",
             "--grid", "assemblers=1,2", "--seeds", "0-2", "--workers", "1", "--quiet",
@@ -136,6 +163,8 @@ def test_a_sweep_file_and_flags(tmp_path):
     assert flagged.fixed == {"structure": "a-bridge", "world": "kinematic"}
     assert dict(flagged.grid)["assembly_time"] == (5.0, 10.0, 20.0)
     assert flagged.seeds == (3,)
+    assert from_flags([], ["feed_forward=true,False"], [], None).grid == (
+        ("feed_forward", (True, False)),)
 
 
 @pytest.mark.parametrize("make, match", [
@@ -148,6 +177,8 @@ def test_a_sweep_file_and_flags(tmp_path):
     (lambda: parse_seeds("3-1"), "--seeds '3-1'"),
     (lambda: from_flags([], ["colour=red"], [], None), "unknown parameter 'colour'"),
     (lambda: from_flags(["assemblers"], [], [], None), "NAME=VALUE"),
+    (lambda: run_sweep(from_flags(["feed_forward=maybe"], [], [], None), None),
+     "feed_forward 'maybe': must be True or False"),
 ])
 def test_bad_sweeps_are_refused(make, match):
     with pytest.raises(ConfigError, match=match):

@@ -137,7 +137,7 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
                failures: Sequence[str | Failure] = (), fail_random: int = 0,
                spares: int = 0, rebuild_from: str | os.PathLike | Truss | None = None,
                alpha: float = 1.0, switch_to: str | os.PathLike | Truss | None = None,
-               switch_at: float | None = None) -> BuildPlan:
+               switch_at: float | None = None, feed_forward: bool = True) -> BuildPlan:
     """Check every argument of :func:`build` (cheap ones first, the structure, then the
     output folder), so that bad input is refused before any work: nothing is written."""
     limits = make_limits(limits)
@@ -162,6 +162,8 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
         raise ConfigError("physics_params are the physics world's: leave them out or build "
                           "with world='physics'")
     seed = checks.seed(seed)
+    if not isinstance(feed_forward, bool):
+        raise ConfigError(f"feed_forward {feed_forward!r}: must be True or False")
     common = {
         "assemblers": _robots("--assemblers", assemblers, limits, world),
         "deliverers": _robots("--deliverers", deliverers, limits, world),
@@ -176,12 +178,7 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
         max_time = checks.number("--max-time", max_time, bound)
     out = checks.optional_path("--out", out)
     if world == "physics":
-        from trussim.envs.physics import PhysicsConfig, PhysicsParams
-
-        config = PhysicsConfig(**common, **failing,
-                               max_time=3600.0 if max_time is None else float(max_time),
-                               params=PhysicsParams() if physics_params is None
-                               else physics_params)
+        config = _physics_config(common, failing, max_time, physics_params, feed_forward)
     else:
         config = KinematicConfig(
             **common, **failing, max_time=100_000.0 if max_time is None else max_time,
@@ -192,7 +189,8 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
             dim=2 if dim is None else int(checks.choice("--dim", dim, (2, 3))),  # type: ignore
             alpha=checks.number("--alpha", alpha, 1e6),
             switch_at=None if switch_at is None else checks.number(
-                "--switch-at", switch_at, 100_000.0 if max_time is None else max_time))
+                "--switch-at", switch_at, 100_000.0 if max_time is None else max_time),
+            feed_forward=feed_forward)
     truss = _truss(structure, limits)
     rebuild = switch = None
     if switch_to is not None:
@@ -211,15 +209,42 @@ def plan_build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
                               "nothing; a reconfiguration starts from a standing structure: "
                               "choose one of auto, grounded, free")
         truss = rebuild.union
-    if world == "physics" and config.assemblers > len(truss.slots):
-        raise ConfigError(f"--assemblers {config.assemblers}: more assemblers than the "
-                          f"{len(truss.slots)} parts of {truss.name!r} in the physics world")
+    if world == "physics":
+        _check_row(truss, config.assemblers)
     standing = None
     if world == "physics" and rebuild is not None:
         standing = _standing_poses(rebuild_from, rebuild, limits)
     return BuildPlan(truss, world, seed, config, None if out is None else check_out_dir(out),
                      rebuild, switch, standing, rebuild is not None and standing is None
                      and world == "physics")
+
+
+def _physics_config(common: dict, failing: dict, max_time: float | None,
+                    physics_params: PhysicsParams | None, feed_forward: bool):
+    from trussim.envs.physics import PhysicsConfig, PhysicsParams
+
+    params = PhysicsParams() if physics_params is None else physics_params
+    if not feed_forward:
+        params = dataclasses.replace(params, control=dataclasses.replace(
+            params.control, feed_forward=False))
+    return PhysicsConfig(**common, **failing,
+                         max_time=3600.0 if max_time is None else float(max_time),
+                         params=params)
+
+
+def _check_row(truss: Truss, assemblers: int) -> None:
+    """The physics assemblers: at most one per part, and a row in front of the structure
+    that they can stand in; refused before the build otherwise."""
+    from trussim.errors import SceneError
+    from trussim.models.scene import assembler_spacing
+
+    if assemblers > len(truss.slots):
+        raise ConfigError(f"--assemblers {assemblers}: more assemblers than the "
+                          f"{len(truss.slots)} parts of {truss.name!r} in the physics world")
+    try:
+        assembler_spacing(truss, assemblers)
+    except SceneError as e:
+        raise ConfigError(f"--assemblers {assemblers}: {e}") from None
 
 
 def _where(position) -> tuple[int, ...]:
@@ -305,7 +330,7 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
           failures: Sequence[str | Failure] = (), fail_random: int = 0,
           spares: int = 0, rebuild_from: str | os.PathLike | Truss | None = None,
           alpha: float = 1.0, switch_to: str | os.PathLike | Truss | None = None,
-          switch_at: float | None = None) -> dict:
+          switch_at: float | None = None, feed_forward: bool = True) -> dict:
     """Build a structure and return its summary; with `out`, also write the run folder.
 
     `failures` ("assembler:1@300", ...), `fail_random` (that many assemblers fail at random
@@ -323,8 +348,9 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
     `assembly_time` (5 s), `speed` (1 m/s) and `dim` (2) are the kinematic world's and are
     refused for the physics world. Every argument is checked before any work starts (see
     :func:`plan_build`); `limits` raises the limits of :class:`trussim.limits.Limits`.
-    `physics_params` (physics world only) replaces the physics world's tuning constants
-    (:class:`trussim.envs.physics.PhysicsParams`); the run folder's run.json records them.
+    `feed_forward` False drops Eq. 12's F_i from construction in order (the ablation of
+    Figs. 7-8). `physics_params` (physics world only) replaces the physics world's tuning
+    constants (:class:`trussim.envs.physics.PhysicsParams`); run.json records them.
     """
     plan = plan_build(structure, world=world, assemblers=assemblers, deliverers=deliverers,
                       assembly_time=assembly_time, speed=speed, comm_range=comm_range,
@@ -332,7 +358,7 @@ def build(structure: str | os.PathLike | Truss = DEFAULT_STRUCTURE, *,
                       out=out, limits=limits, physics_params=physics_params,
                       failures=failures, fail_random=fail_random, spares=spares,
                       rebuild_from=rebuild_from, alpha=alpha, switch_to=switch_to,
-                      switch_at=switch_at)
+                      switch_at=switch_at, feed_forward=feed_forward)
     return run_build(plan, checks.callback("progress", progress))  # type: ignore[arg-type]
 
 
@@ -343,11 +369,23 @@ def run_build(plan: BuildPlan, progress: Callable[[float], None] | None = None, 
     `out`) a complete run folder however it ends: a fault, a livelock, an error inside
     trussim, or `interrupt` requested (reason ``interrupted``). `progress` is given the
     fraction placed now and then, `report` each :class:`Progress` the runner sees."""
-    truss, seed, config, out = plan.truss, plan.seed, plan.config, plan.out
     if plan.world == "physics":
         return _build_physics(plan, progress=progress, report=report, interrupt=interrupt)
-    result = KinematicWorld(truss, config, np.random.default_rng(seed), rebuild=plan.rebuild,
-                            switch=plan.switch).run(interrupt=interrupt, progress=report)
+    summary, _ = run_kinematic(plan, interrupt=interrupt, report=report)
+    if progress is not None:
+        progress(1.0)
+    return summary
+
+
+def run_kinematic(plan: BuildPlan, *, coverage=None, interrupt: Interrupt | None = None,
+                  report: Callable[[Progress], None] | None = None) -> tuple[dict, object]:
+    """A checked kinematic build (its run folder written where the plan has one): its
+    summary, and its assemblers' coverage brain, which a next build whose partition is the
+    same may share (`coverage`; its memo gives what the computation would, bit for bit)."""
+    truss, seed, config, out = plan.truss, plan.seed, plan.config, plan.out
+    world = KinematicWorld(truss, config, np.random.default_rng(seed), coverage=coverage,
+                           rebuild=plan.rebuild, switch=plan.switch)
+    result = world.run(interrupt=interrupt, progress=report)
     summary = dict(result.summary, seed=seed)
     if out is not None:
         rb = plan.rebuild or plan.switch
@@ -355,9 +393,7 @@ def run_build(plan: BuildPlan, progress: Callable[[float], None] | None = None, 
             "from": rb.source.to_dict(), "to": rb.target.to_dict(),
             "switch_at": config.switch_at}}
         _write_run(out, truss, "kinematic", seed, config, summary, result, extra=extra)
-    if progress is not None:
-        progress(1.0)
-    return summary
+    return summary, world.coverage
 
 
 def _write_run(out, truss: Truss, world: str, seed: int, config, summary: dict, result,

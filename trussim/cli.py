@@ -22,6 +22,9 @@ from trussim.errors import ConfigError, InternalError, TrussimError
 from trussim.limits import limits_help, parse_limit_flags
 
 EXIT_OK, EXIT_INCOMPLETE, EXIT_BAD_INPUT = 0, 1, 2
+#: trussim.controllers.deliverer.POLICIES, spelt out: the CLI starts without loading the
+#: controllers (a test holds the two equal)
+POLICY_CHOICES = ("local-max", "probabilistic", "local-travel")
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report a command ended by Ctrl-C
 
 
@@ -95,8 +98,9 @@ def _add_build_parser(sub, fmt) -> None:
                             "(default: 1.0)")
     build.add_argument("--comm-range", default=None,
                        help="communication range (m); default 6 (kinematic), 10 (physics)")
-    build.add_argument("--policy", choices=("local-max", "probabilistic"),
-                       default="local-max", help="how a deliverer picks its assembler")
+    build.add_argument("--policy", choices=POLICY_CHOICES, default="local-max",
+                       help="how a deliverer picks its assembler (local-travel: local-max's "
+                            "candidates, demand less the leg to them)")
     build.add_argument("--order", choices=("auto", "connected", "grounded", "free"),
                        default="auto",
                        help="build order: connected (construction in order, Sec. IV-B: from "

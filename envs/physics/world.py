@@ -53,7 +53,7 @@ from trussim.errors import ConfigError
 from trussim.models.density import target_density
 from trussim.models.parts import Pose, designed_pose
 from trussim.models.reconfig import Reconfiguration
-from trussim.models.robots import ASSEMBLER, BASE_RADIUS
+from trussim.models.robots import ASSEMBLER, BASE_RADIUS, DELIVERER
 from trussim.models.scene import build_scene
 from trussim.models.truss import Truss
 
@@ -200,9 +200,13 @@ class PhysicsWorld:
                            reveal=self.reveal)
             for i, r in enumerate(sc.assemblers)]
         self.first = FirstCoverage(self.params.control.decide_period)
+        # (local-travel's T_a: the construction-in-order one, a kinematic build's default)
+        reach = DELIVERER.max_base_speed * self.params.control.reveal_time
         self.deliverer_agents = [DelivererAgent(j, self.density, self.types, self.depot.point,
                                                 cfg.policy, seeds[j], cfg.max_retries,
-                                                reveal=self.reveal, rebuild=self.plan)
+                                                reveal=self.reveal, rebuild=self.plan,
+                                                metres_per_assembly=reach,
+                                                hearing=cfg.comm_range)
                                  for j in range(nd)]
         self.a_bodies = [AssemblerBody(r, i, self._base(r), Stuck(0.0, self._base(r)[:2]),
                                        weld=r.weld_id) for i, r in enumerate(sc.assemblers)]
@@ -340,10 +344,17 @@ class PhysicsWorld:
         r = self.config.comm_range
         self.hears_a = np.linalg.norm(self.a_xy[:, None] - self.a_xy[None], axis=2) <= r
         self.hears_d = np.linalg.norm(self.d_xy[:, None] - self.a_xy[None], axis=2) <= r
-        quiet = [i for i, at in self.silent.items() if at <= self.senses.t]
-        if quiet:
-            self.hears_a[:, quiet] = False
-            self.hears_d[:, quiet] = False
+        t = self.senses.t
+        quiet = [i for i, at in self.silent.items() if at <= t]
+        # (what a robot said at its last decision before it fell silent is still heard, at
+        # the decision after: a placement it made just before failing is known. Cut off at
+        # once, a side placed 0.12 s before its robot failed was placed again by the
+        # neighbour that took the region over)
+        period = self.params.control.decide_period
+        unheard = [i for i, at in self.silent.items() if at <= t - period + 1e-9]
+        if unheard:
+            self.hears_a[:, unheard] = False
+            self.hears_d[:, unheard] = False
         self.quiet = frozenset(quiet)
 
     def _observe_assemblers(self) -> list[AssemblerObservation | None]:

@@ -13,8 +13,10 @@ def add_command(subparsers, formatter_class=argparse.HelpFormatter) -> dict:
         help="the paper's figures: PNG, data and a REPORT.md of claims and verdicts",
         description=f"Reproduce a figure of Yun & Rus ({', '.join(FIGURES)}) or all of them "
                     "into --out: each figure's PNG and CSV in a folder of its own, and its "
-                    "section of REPORT.md (kinematic world so far).")
-    rep.add_argument("figure", metavar="FIG", help="fig1 ... fig10, or all")
+                    "section of REPORT.md; --world physics: the MuJoCo rows of Figs. 1, "
+                    "5-6, 7-8, 9 and 10.")
+    rep.add_argument("figure", metavar="FIG",
+                     help="fig1 ... fig10, travel or team (beyond the paper), or all")
     rep.add_argument("--runs", default=10, help="seeds per configuration")
     rep.add_argument("--world", default="kinematic", help="kinematic or physics")
     rep.add_argument("--out", default="reproduce", metavar="DIR", help="the report's folder")

@@ -143,13 +143,13 @@ def _csv(parts: list[Partition]) -> str:
     return out.getvalue()
 
 
-def _plot(parts: list[Partition], path) -> None:
+def _plot(parts: list[Partition], path, structure: str = STRUCTURE) -> None:
     """Three panels as the paper lays them out: the density, the regions, the robots."""
     from matplotlib.figure import Figure
 
     from trussim.render.figures import draw_density, draw_regions, save_figure
 
-    density = target_density(load_structure(STRUCTURE), 2)
+    density = target_density(load_structure(structure), 2)
     fig = Figure(figsize=(13.5, 4.2), dpi=100)
     for k, p in enumerate(sorted(parts, key=lambda p: p.robots)):
         ax = fig.add_subplot(1, len(parts), k + 1)
@@ -165,3 +165,60 @@ def _plot(parts: list[Partition], path) -> None:
         ax.set_title(f"({'abc'[k]}) {p.robots} robots: spread {p.spread:.4f}", fontsize=10)
     fig.tight_layout()
     save_figure(fig, path)
+
+
+#: the physics world's teams: its assemblers stand in a row in front of the structure, and
+#: `a-bridge-3d`'s site is 4.4 m wide (the paper's 10 robots do not fit beside it)
+PHYSICS_STRUCTURE = "a-bridge-3d"
+PHYSICS_TEAMS = (4, 6, 8)
+#: long enough for the first coverage and the bases' drive to their centres
+PHYSICS_TIME = 90.0
+
+
+def run_physics(ctx: Context) -> Section:
+    from trussim.reproduce.runs import physics_runs, setting, video_frames
+
+    runs = physics_runs(ctx, "fig1", {"structure": PHYSICS_STRUCTURE, "deliverers": 4,
+                                      "max_time": PHYSICS_TIME},
+                        (("assemblers", PHYSICS_TEAMS),))
+    folder = ctx.figure_folder("fig1")
+    parts = []
+    for r in runs:
+        tr = r.trace()
+        masses = tr["coverage_masses"][-1]
+        parts.append(Partition(int(r.params["assemblers"]), r.seed, "physics",
+                               float(r.summary["coverage_time"]) < PHYSICS_TIME,
+                               int(r.summary["coverage_steps"]), relative_spread(masses),
+                               float(r.summary["final_cost"]), tuple(map(float, masses)),
+                               tuple((float(x), float(y))
+                                     for x, y in tr["coverage_positions"][-1][:, :2])))
+    (folder / "fig1-physics.csv").write_text(_csv(parts), encoding="utf-8")
+    _plot([p for p in parts if p.seed == 0], folder / "fig1-physics.png", PHYSICS_STRUCTURE)
+    first = {int(r.params["assemblers"]): r for r in runs if r.seed == 0}
+    # (the largest team, its bases at their centres by the end)
+    video_frames(first[PHYSICS_TEAMS[-1]].folder, (PHYSICS_TIME,), folder / "fig1-physics-"
+                 "frame.png", 1)
+    claims = []
+    for n in PHYSICS_TEAMS:
+        mine = [p for p in parts if p.robots == n]
+        sp = [p.spread for p in mine]
+        took = [p.steps * 0.1 for p in mine]
+        ok = all(p.settled for p in mine)
+        claims.append(Claim(
+            f"{n} robots: each robot has approximately the same mass", "Fig. 1",
+            f"relative spread at the end of the first coverage (the bases then drive to "
+            f"their centres), mean over {ctx.runs} runs {np.mean(sp):.3f}, worst "
+            f"{max(sp):.3f} (trussim's 2 % stop); it ended after {np.mean(took):.1f} s of "
+            f"simulated time (mean); all ended: {ok}",
+            Verdict.HOLDS if ok and max(sp) < 0.05 else Verdict.FAILS))
+    return Section(
+        "fig1-physics", "Fig. 1 in MuJoCo: equal-mass partitioning of a-bridge-3d",
+        setting(runs, f"trussim build {PHYSICS_STRUCTURE} --world physics --assemblers "
+                      f"{'|'.join(map(str, PHYSICS_TEAMS))} --deliverers 4 --max-time "
+                      f"{PHYSICS_TIME:g}", ctx) +
+        " The robots' first coverage runs inside them, in simulated time, from where the "
+        "assemblers stand (a row in front of the structure; it does not depend on the seed, "
+        "so every seed partitions alike); teams of 4, 6 and 8, as 10 do not stand in a row "
+        "beside this 4.4 m site. The frame: 8 + 4 robots at 90 s.",
+        tuple(claims), ("fig1/fig1-physics.png", "fig1/fig1-physics-frame.png",
+                        "fig1/fig1-physics.csv"))

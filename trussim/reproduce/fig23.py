@@ -12,12 +12,9 @@ from __future__ import annotations
 import csv
 import io
 import math
-from concurrent.futures import ProcessPoolExecutor
-from functools import lru_cache
 
 import numpy as np
 
-from trussim.envs.kinematic import KinematicConfig, KinematicWorld
 from trussim.envs.ledger import HELD, PLACED
 from trussim.models.truss import load_structure
 from trussim.reproduce.context import Context
@@ -38,29 +35,25 @@ def theorem2(n: int = TEAM) -> float:
     return math.log(math.log(n)) / math.log(2.0)
 
 
-def _build(job: tuple[str, int]) -> dict[str, np.ndarray]:
+def _frames(summary, tr: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """One build's D_i over time, in parts, and the parts delivered at each frame."""
-    policy, seed = job
-    truss = load_structure(STRUCTURE)
-    result = KinematicWorld(truss, KinematicConfig(assemblers=TEAM, deliverers=TEAM,
-                                                   policy=policy),
-                            np.random.default_rng(seed)).run()
-    tr, weight = result.trace, result.summary["mean_part_weight"]
+    weight = summary["mean_part_weight"]
     status = tr["part_status"]
     delivered = ((status == HELD) | (status == PLACED)).sum(axis=1)
     return {"t": tr["t"], "demand": tr["demand"] / weight, "delivered": delivered,
             "counted": tr["demand_parts"].astype(float),
-            "completed": np.array(result.summary["completed"]),
-            "time": np.array(result.summary["construction_time"])}
+            "completed": np.array(summary["completed"]),
+            "time": np.array(summary["construction_time"])}
 
 
-@lru_cache(maxsize=4)
-def builds(runs: int, workers: int) -> dict[str, tuple[dict, ...]]:
-    """Every build of both figures (Fig. 3 reuses Fig. 2's when both run)."""
-    jobs = [(p, s) for p in POLICIES for s in range(runs)]
-    with ProcessPoolExecutor(workers) as pool:
-        done = list(pool.map(_build, jobs))
-    return {p: tuple(d for (q, _), d in zip(jobs, done, strict=True) if q == p)
+def builds(ctx: Context) -> dict[str, tuple[dict, ...]]:
+    """Every build of both figures, one sweep kept in fig2/builds/ (Fig. 3 resumes it)."""
+    from trussim.reproduce.runs import kept_runs
+
+    runs = kept_runs(ctx, "fig2", {"structure": STRUCTURE, "world": "kinematic",
+                                   "assemblers": TEAM, "deliverers": TEAM},
+                     (("policy", POLICIES),))
+    return {p: tuple(_frames(r.summary, r.trace()) for r in runs if r.params["policy"] == p)
             for p in POLICIES}
 
 
@@ -76,7 +69,7 @@ def deviation_by_delivered(b: dict, parts: int) -> np.ndarray:
 
 
 def run_fig2(ctx: Context) -> Section:
-    runs = builds(ctx.runs, ctx.workers)
+    runs = builds(ctx)
     folder = ctx.figure_folder("fig2")
     _plot_fig2(runs, folder / "fig2.png")
     spread = {p: [float(np.max(b["demand"].max(axis=1) - b["demand"].min(axis=1)))
@@ -131,7 +124,7 @@ def _max_weight() -> float:
 
 
 def run_fig3(ctx: Context) -> Section:
-    runs = builds(ctx.runs, ctx.workers)
+    runs = builds(ctx)
     parts = len(load_structure(STRUCTURE).slots)
     folder = ctx.figure_folder("fig3")
     dev = {p: np.array([deviation_by_delivered(b, parts) for b in runs[p]]) for p in POLICIES}

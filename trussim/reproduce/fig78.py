@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import csv
 import io
-from concurrent.futures import ProcessPoolExecutor
+import math
 from pathlib import Path
 
 import numpy as np
@@ -27,36 +27,28 @@ FLAT_H = 0.01
 EQUAL_MASSES = 0.05
 
 
-def _build(job: tuple[int, bool]) -> dict:
-    from trussim.controllers.coverage import CoverageParams
-    from trussim.envs.kinematic import KinematicConfig, KinematicWorld
-    from trussim.models.truss import load_structure
-
-    seed, feed_forward = job
-    cfg = KinematicConfig(assemblers=TEAM, deliverers=TEAM, order="connected")
-    result = KinematicWorld(load_structure(STRUCTURE), cfg, np.random.default_rng(seed),
-                            coverage_params=CoverageParams(feed_forward=feed_forward)).run()
-    s, tr = result.summary, result.trace
-    after = tr["t"] > s["coverage_time"] + 1e-9  # (once the first coverage has settled)
-    m = tr["masses"][after]
+def _measures(summary, trace) -> dict:
+    """H and the spread of the masses once the first coverage has settled."""
+    after = trace["t"] > summary["coverage_time"] + 1e-9
+    m = trace["masses"][after]
     spread = (m.max(axis=1) - m.min(axis=1)) / m.mean(axis=1)
-    return {"seed": seed, "feed_forward": feed_forward, "completed": bool(s["completed"]),
-            "time": float(s["construction_time"]), "H_max": float(tr["H"][after].max()),
-            "H_mean": float(tr["H"][after].mean()), "spread_max": float(spread.max()),
-            "spread_q95": float(np.quantile(spread, 0.95)), "t": tr["t"], "H": tr["H"],
-            "masses": tr["masses"]}
+    return {"completed": bool(summary["completed"]),
+            "time": float(summary["construction_time"]),
+            "H_max": float(trace["H"][after].max()), "H_mean": float(trace["H"][after].mean()),
+            "spread_max": float(spread.max()), "spread_q95": float(np.quantile(spread, 0.95)),
+            "t": trace["t"], "H": trace["H"], "masses": trace["masses"]}
 
 
 def run(ctx: Context) -> Section:
-    import trussim
+    from trussim.reproduce.runs import kept_runs
 
     seven, eight = ctx.figure_folder("fig7"), ctx.figure_folder("fig8")
-    jobs = [(s, ff) for ff in (True, False) for s in range(ctx.runs)]
-    with ProcessPoolExecutor(ctx.workers) as pool:
-        rows = list(pool.map(_build, jobs))
-    run0 = seven / "run-s0"
-    trussim.build(STRUCTURE, assemblers=TEAM, deliverers=TEAM, order="connected", seed=0,
-                  out=run0)
+    runs = kept_runs(ctx, "fig7", {"structure": STRUCTURE, "world": "kinematic",
+                                   "assemblers": TEAM, "deliverers": TEAM,
+                                   "order": "connected"}, (("feed_forward", (True, False)),))
+    rows = [{"seed": r.seed, "feed_forward": r.params["feed_forward"],
+             **_measures(r.summary, r.trace())} for r in runs]
+    run0 = runs[0].folder  # (seed 0, with F_i)
     end = run_end(run0)
     snapshot_grid(run0, (0.15 * end, 0.5 * end, end), seven / "fig7.png", 3)
     on = [r for r in rows if r["feed_forward"]]
@@ -104,8 +96,9 @@ def run(ctx: Context) -> Section:
         f"`{STRUCTURE}` (the A-bridge grounded at its lower left node), {TEAM} + {TEAM}, "
         f"`--order connected`, T_a = 5 s, {ctx.runs} seeds, each also without Eq. 12's F_i. "
         f"\"Almost flat\": H at most {FLAT_H:g}; \"almost identical\": spread at most "
-        f"{EQUAL_MASSES:g} (this report's thresholds). {ctx.machine}.", claims,
-        ("fig7/fig7.png", "fig8/fig8.png", "fig8/fig8.csv", "fig7/run-s0"))
+        f"{EQUAL_MASSES:g} (this report's thresholds); one `trussim sweep`, run folders kept in "
+        f"fig7/builds/runs/. {ctx.machine}.", claims,
+        ("fig7/fig7.png", "fig8/fig8.png", "fig8/fig8.csv", "fig7/builds/results.csv"))
 
 
 def _plot(r: dict, path: Path) -> None:
@@ -129,3 +122,55 @@ def _plot(r: dict, path: Path) -> None:
     bx.grid(alpha=0.3)
     fig.tight_layout()
     save_figure(fig, path)
+
+
+PHYSICS_STRUCTURE = "a-bridge-3d"
+PHYSICS_TIME = 9000.0
+
+
+def run_physics(ctx: Context) -> Section:
+    from trussim.reproduce.runs import physics_runs, setting, video_frames
+
+    runs = physics_runs(ctx, "fig7", {"structure": PHYSICS_STRUCTURE, "assemblers": TEAM,
+                                      "deliverers": TEAM, "order": "connected",
+                                      "max_time": PHYSICS_TIME})
+    seven, eight = ctx.figure_folder("fig7"), ctx.figure_folder("fig8")
+    rows = [{"seed": r.seed, **_measures(r.summary, r.trace())} for r in runs]
+    end = rows[0]["time"]
+    video_frames(runs[0].folder, (0.15 * end, 0.5 * end, math.inf), seven / "fig7-physics.png",
+                 3)
+    _plot(rows[0], eight / "fig8-physics.png")
+    keys = ("seed", "completed", "time", "H_max", "H_mean", "spread_max", "spread_q95")
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(keys)
+    for r in rows:
+        w.writerow([repr(r[k]) if isinstance(r[k], float) else r[k] for k in keys])
+    (eight / "fig8-physics.csv").write_text(out.getvalue(), encoding="utf-8")
+    done = sum(r["completed"] for r in rows)
+    flat = max(r["H_max"] for r in rows)
+    q95 = float(np.mean([r["spread_q95"] for r in rows]))
+    claims = (
+        Claim("Two assembling robots build the bridge in order, from the ground up, the "
+              "density revealed as the structure grows", "Fig. 7",
+              f"{done}/{ctx.runs} builds complete, in "
+              f"{np.mean([r['time'] for r in rows]):.0f} s (mean)",
+              Verdict.HOLDS if done == ctx.runs else Verdict.FAILS),
+        Claim("The cost function is almost flat even though phi_t changes during "
+              "construction", "Sec. IV-B, Fig. 8(a)",
+              f"H after the first coverage: max {flat:.2g} (worst run), mean "
+              f"{np.mean([r['H_mean'] for r in rows]):.2g}",
+              Verdict.HOLDS if flat <= FLAT_H else Verdict.FAILS),
+        Claim("The masses of the two robots are almost identical at all times during "
+              "construction", "Sec. IV-B, Fig. 8(b)",
+              f"(max M - min M) / mean M after the first coverage: worst "
+              f"{max(r['spread_max'] for r in rows):.3f}, 0.95 quantile {q95:.3f} (mean over "
+              "runs)", Verdict.HOLDS if q95 <= EQUAL_MASSES else Verdict.FAILS),
+    )
+    return Section(
+        "fig7-physics", "Figs. 7-8 in MuJoCo: construction in order",
+        setting(runs, f"trussim build {PHYSICS_STRUCTURE} --world physics --assemblers {TEAM} "
+                      f"--deliverers {TEAM} --order connected --max-time {PHYSICS_TIME:g}",
+                ctx) + " In 3D, \"in order\" is from the ground up (a part is revealed once "
+        "what holds it stands); the thresholds are the kinematic row's.", claims,
+        ("fig7/fig7-physics.png", "fig8/fig8-physics.png", "fig8/fig8-physics.csv"))

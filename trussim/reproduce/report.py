@@ -7,6 +7,7 @@ A figure run again replaces its own section and leaves the others as they are, s
 
 from __future__ import annotations
 
+import fcntl
 import os
 import re
 from collections.abc import Sequence
@@ -15,7 +16,8 @@ from enum import Enum
 from pathlib import Path
 
 REPORT = "REPORT.md"
-_SECTION = re.compile(r"<!-- (?P<fig>fig\d+) -->\n.*?<!-- /(?P=fig) -->\n", re.S)
+_SECTION = re.compile(r"<!-- (?P<fig>[a-z0-9]+(?:-physics)?) -->\n.*?<!-- /(?P=fig) -->\n",
+                      re.S)
 
 
 class Verdict(Enum):
@@ -38,7 +40,7 @@ class Claim:
 
 @dataclass(frozen=True)
 class Section:
-    fig: str  # "fig1"
+    fig: str  # "fig1", or "fig1-physics" for its physics row
     title: str
     setting: str  # what was run (structure, team, seeds, world, machine, wall time)
     claims: tuple[Claim, ...]
@@ -67,18 +69,22 @@ def write_report(folder: Path, sections: Sequence[Section], order: Sequence[str]
     """Merge `sections` into folder/REPORT.md (each replaces its figure's section), in
     `order`; written whole by a rename."""
     path = folder / REPORT
-    have: dict[str, str] = {}
-    if path.exists():
-        for m in _SECTION.finditer(path.read_text(encoding="utf-8")):
-            have[m.group("fig")] = m.group(0)
-    for s in sections:
-        have[s.fig] = s.markdown()
-    body = "\n".join(have[f] for f in order if f in have)
-    text = ("# trussim reproduces Yun & Rus, figure by figure\n\n"
-            "Each section: what was run, and per claim of the paper what it states, what was "
-            "measured and the verdict (holds, does not hold, or differs because of the cause "
-            f"named). Written by `trussim reproduce`.\n\n{body}")
-    tmp = path.with_name(f".{REPORT}.new")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    # (two reproductions into one folder each merge their sections in turn: unlocked, the
+    # one that read first dropped the other's section)
+    with open(folder / f".{REPORT}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        have: dict[str, str] = {}
+        if path.exists():
+            for m in _SECTION.finditer(path.read_text(encoding="utf-8")):
+                have[m.group("fig")] = m.group(0)
+        for s in sections:
+            have[s.fig] = s.markdown()
+        body = "\n".join(have[f] for f in order if f in have)
+        text = ("# trussim reproduces Yun & Rus, figure by figure\n\n"
+                "Each section: what was run, and per claim of the paper what it states, what "
+                "was measured and the verdict (holds, does not hold, or differs because of the "
+                f"cause named). Written by `trussim reproduce`.\n\n{body}")
+        tmp = path.with_name(f".{REPORT}.new")
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
     return path

@@ -42,6 +42,9 @@ def add_command(subparsers, formatter_class=argparse.HelpFormatter) -> dict:
     sweep.add_argument("--address", default=None,
                        help="with --engine ray: a running cluster's address (default: a "
                             "local Ray instance)")
+    sweep.add_argument("--keep-runs", action="store_true",
+                       help="also write every build's run folder, to DIR/runs/<point> (for "
+                            "trussim render, plot, replay); a sweep file says keep_runs = true")
     sweep.add_argument("--quiet", action="store_true", help="no progress line on stderr")
     return {"sweep": _sweep}
 
@@ -51,7 +54,8 @@ def _sweep(args, out) -> int:
     from trussim.progress import SweepLine
 
     spec = load_spec(args.file) if args.file is not None else SweepSpec()
-    spec = from_flags(args.set, args.grid, args.list, args.seeds, base=spec)
+    spec = from_flags(args.set, args.grid, args.list, args.seeds, base=spec,
+                      keep_runs=args.keep_runs)
     workers = None if args.workers is None else int_from_text(args.workers)
     line = None if args.quiet else SweepLine(sys.stderr)
     try:

@@ -17,9 +17,7 @@ from collections.abc import Callable, Sequence
 from enum import Enum
 from pathlib import Path
 
-import numpy as np
-
-from trussim.api import plan_build, run_build
+from trussim.api import plan_build, run_build, run_kinematic
 from trussim.errors import ConfigError
 from trussim.models.truss import Truss, load_structure
 from trussim.paths import check_output_folder
@@ -73,11 +71,20 @@ def _truss(spec: object) -> object:
     return _TRUSSES[spec]
 
 
-def _plan(p: SweepPoint):
+#: where a sweep that keeps its builds' run folders writes them, one folder per point
+RUNS = "runs"
+
+
+def run_name(p: SweepPoint) -> str:
+    """A kept build's run folder, relative to the sweep's folder (the row says it too)."""
+    return f"{RUNS}/{p.index:06d}"
+
+
+def _plan(p: SweepPoint, out: Path | None = None):
     args = p.build_args()
     if "structure" in args:
         args["structure"] = _truss(args["structure"])
-    return plan_build(**args)
+    return plan_build(**args, out=out)
 
 
 def check_points(points: Sequence[SweepPoint]) -> None:
@@ -92,21 +99,18 @@ def check_points(points: Sequence[SweepPoint]) -> None:
                               f"{e}") from None
 
 
-def run_group(group: Sequence[SweepPoint], emit: Callable[[Row], None]) -> None:
-    """The builds of one group, one after another, sharing a coverage brain."""
-    from trussim.envs.kinematic import KinematicWorld
-
+def run_group(group: Sequence[SweepPoint], emit: Callable[[Row], None],
+              keep: Path | None = None) -> None:
+    """The builds of one group, one after another, sharing a coverage brain; with `keep`
+    (the sweep's folder), each writes its run folder there and its row names it."""
     brain = None
     for p in group:
-        plan = _plan(p)
+        plan = _plan(p, None if keep is None else keep / run_name(p))
         if plan.world == "kinematic":
-            world = KinematicWorld(plan.truss, plan.config, np.random.default_rng(plan.seed),
-                                   coverage=brain, rebuild=plan.rebuild, switch=plan.switch)
-            brain = world.coverage
-            summary = dict(world.run().summary, seed=plan.seed)
+            summary, brain = run_kinematic(plan, coverage=brain)
         else:
             summary = run_build(plan)
-        emit(Row(p, summary))
+        emit(Row(p, summary if keep is None else {**summary, "run": run_name(p)}))
 
 
 _QUEUE = None  # (a local worker's line to the parent)
@@ -117,23 +121,24 @@ def _worker_start(q) -> None:
     _QUEUE = q
 
 
-def _worker_group(group: list[SweepPoint]) -> None:
-    run_group(group, _QUEUE.put)
+def _worker_group(job: tuple[list[SweepPoint], Path | None]) -> None:
+    group, keep = job
+    run_group(group, _QUEUE.put, keep)
 
 
-def _rows_of_group(group: list[SweepPoint]) -> list[Row]:
+def _rows_of_group(group: list[SweepPoint], keep: Path | None) -> list[Row]:
     rows: list[Row] = []
-    run_group(group, rows.append)
+    run_group(group, rows.append, keep)
     return rows
 
 
-def _run_local(jobs: list[list[SweepPoint]], workers: int, on_row: Callable[[Row], None]
-               ) -> None:
+def _run_local(jobs: list[list[SweepPoint]], workers: int, on_row: Callable[[Row], None],
+               keep: Path | None = None) -> None:
     if not jobs:
         return
     if workers == 1 or len(jobs) == 1:
         for job in jobs:
-            run_group(job, on_row)
+            run_group(job, on_row, keep)
         return
     # fork where there is one: no `if __name__ == "__main__"` guard needed in the caller's
     # script, and it starts at once
@@ -142,7 +147,7 @@ def _run_local(jobs: list[list[SweepPoint]], workers: int, on_row: Callable[[Row
     q = ctx.Queue()
     expected = sum(len(j) for j in jobs)
     with ctx.Pool(min(workers, len(jobs)), initializer=_worker_start, initargs=(q,)) as pool:
-        done = pool.map_async(_worker_group, jobs, chunksize=1)
+        done = pool.map_async(_worker_group, [(j, keep) for j in jobs], chunksize=1)
         got = 0
         while got < expected:
             try:
@@ -159,7 +164,7 @@ def _run_local(jobs: list[list[SweepPoint]], workers: int, on_row: Callable[[Row
 
 
 def _run_ray(jobs: list[list[SweepPoint]], workers: int, address: str | None,
-             on_row: Callable[[Row], None]) -> None:
+             on_row: Callable[[Row], None], keep: Path | None = None) -> None:
     try:
         import ray
     except ImportError:
@@ -171,7 +176,7 @@ def _run_ray(jobs: list[list[SweepPoint]], workers: int, address: str | None,
                  include_dashboard=False, log_to_driver=False)
     try:
         remote = ray.remote(_rows_of_group)
-        pending = [remote.remote(job) for job in jobs]
+        pending = [remote.remote(job, keep) for job in jobs]
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             for rows in ray.get(ready):
@@ -199,6 +204,9 @@ def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = 
     if address is not None and engine is not Engine.RAY:
         raise ConfigError("--address is a Ray cluster's: give it with --engine ray")
     folder = None if out is None else check_output_folder("--out", out)
+    if spec.keep_runs and folder is None:
+        raise ConfigError("keep_runs writes each build's run folder into the sweep's folder: "
+                          "give --out DIR")
     points = spec.points()
     check_points(points)
     table = None if folder is None else ResultsTable(folder, spec, str(out))
@@ -214,10 +222,11 @@ def run_sweep(spec: SweepSpec, out: str | Path | None, *, workers: int | None = 
             on_row(row, len(rows), total)
 
     jobs = groups(todo)
+    keep = folder if spec.keep_runs else None
     if engine is Engine.RAY:
-        _run_ray(jobs, workers, address, written)
+        _run_ray(jobs, workers, address, written, keep)
     else:
-        _run_local(jobs, workers, written)
+        _run_local(jobs, workers, written, keep)
     if table is None:
         return sorted(rows.values(), key=lambda r: r.point.index)
     return table.finish()

@@ -29,6 +29,12 @@ from trussim import checks
 from trussim.errors import ConfigError
 from trussim.paths import read_regular_file
 
+
+def _flag(text: str) -> bool | str:
+    """'true' or 'false' (anything else is left as text, for the build to refuse by name)."""
+    return {"true": True, "false": False}.get(str(text).strip().lower(), text)
+
+
 #: A sweep parameter: the `trussim.build` keyword it sets and how CLI text becomes a value.
 _TEXT: Callable[[str], object] = str
 PARAMETERS: dict[str, Callable[[str], object]] = {
@@ -39,7 +45,7 @@ PARAMETERS: dict[str, Callable[[str], object]] = {
     "dim": checks.int_from_text, "max_time": checks.float_from_text, "failures": _TEXT,
     "fail_random": checks.int_from_text, "spares": checks.int_from_text,
     "rebuild_from": _TEXT, "alpha": checks.float_from_text, "switch_to": _TEXT,
-    "switch_at": checks.float_from_text,
+    "switch_at": checks.float_from_text, "feed_forward": _flag,
 }
 #: (a point's failures: robot failures joined by '+', as --fail takes them one by one, or
 #: 'none')
@@ -89,6 +95,8 @@ class SweepSpec:
     grid: tuple[tuple[str, tuple], ...] = ()
     lists: tuple[tuple[str, tuple], ...] = ()
     seeds: tuple[int, ...] = (0,)
+    #: write every build's run folder (runs/<point>/ in the sweep's folder) as well as its row
+    keep_runs: bool = False
 
     def __post_init__(self) -> None:
         names = [*self.fixed, *(n for n, _ in self.grid), *(n for n, _ in self.lists)]
@@ -141,15 +149,16 @@ class SweepSpec:
         return [*self.fixed, *(n for n, _ in self.grid), *(n for n, _ in self.lists)]
 
     def to_dict(self) -> dict:
-        return {"fixed": dict(self.fixed), "grid": {n: list(v) for n, v in self.grid},
-                "list": {n: list(v) for n, v in self.lists}, "seeds": list(self.seeds)}
+        d = {"fixed": dict(self.fixed), "grid": {n: list(v) for n, v in self.grid},
+             "list": {n: list(v) for n, v in self.lists}, "seeds": list(self.seeds)}
+        return {**d, "keep_runs": True} if self.keep_runs else d
 
     @classmethod
     def from_dict(cls, d: Mapping) -> SweepSpec:
         return cls(dict(d.get("fixed", {})),
                    tuple((n, tuple(v)) for n, v in d.get("grid", {}).items()),
                    tuple((n, tuple(v)) for n, v in d.get("list", {}).items()),
-                   tuple(d.get("seeds", (0,))))
+                   tuple(d.get("seeds", (0,))), bool(d.get("keep_runs", False)))
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
@@ -191,7 +200,8 @@ def _assignment(text: str, flag: str) -> tuple[str, str]:
 
 
 def from_flags(sets: Sequence[str], grids: Sequence[str], lists: Sequence[str],
-               seeds: str | None, base: SweepSpec | None = None) -> SweepSpec:
+               seeds: str | None, base: SweepSpec | None = None, keep_runs: bool = False
+               ) -> SweepSpec:
     """A spec from the CLI's --set NAME=VALUE, --grid NAME=V1,V2 and --list NAME=V1,V2 (on
     top of a sweep file's spec, whose entries of the same names they replace)."""
     base = base or SweepSpec()
@@ -208,7 +218,8 @@ def from_flags(sets: Sequence[str], grids: Sequence[str], lists: Sequence[str],
             else:
                 into[name] = tuple(parse(v) for v in value.split(","))
     return SweepSpec(fixed, tuple(grid.items()), tuple(listed.items()),
-                     base.seeds if seeds is None else parse_seeds(seeds))
+                     base.seeds if seeds is None else parse_seeds(seeds),
+                     base.keep_runs or keep_runs)
 
 
 def load_spec(path: str | Path) -> SweepSpec:
@@ -220,6 +231,9 @@ def load_spec(path: str | Path) -> SweepSpec:
         raise ConfigError(f"sweep file {path}: not valid TOML ({e})") from None
     grid, listed = data.pop("grid", {}), data.pop("list", {})
     seeds = _seeds(data.pop("seeds", 0), f"sweep file {path}")
+    keep = data.pop("keep_runs", False)
+    if not isinstance(keep, bool):
+        raise ConfigError(f"sweep file {path}: keep_runs must be true or false")
     for table, what in ((grid, "grid"), (listed, "list")):
         if not isinstance(table, dict):
             raise ConfigError(f"sweep file {path}: [{what}] must be a table of NAME = [values]")
@@ -232,4 +246,4 @@ def load_spec(path: str | Path) -> SweepSpec:
             raise ConfigError(f"sweep file {path}: {name!r} must be one value (a swept "
                               "parameter goes in [grid] or [list]); tables are grid and list")
     return SweepSpec(data, tuple((n, tuple(v)) for n, v in grid.items()),
-                     tuple((n, tuple(v)) for n, v in listed.items()), seeds)
+                     tuple((n, tuple(v)) for n, v in listed.items()), seeds, keep)
