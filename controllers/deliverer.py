@@ -117,7 +117,7 @@ class DelivererAgent:
         self._watch: tuple | None = None  # (chosen, its state) as first heard, and when
         self._watch_since = 0.0
         self._heard_state: dict[int, tuple] = {}  # robot -> (state, heard in it since)
-        self._stuck: frozenset[int] = frozenset()  # busy in one state for over `patience`
+        self._clock = 0.0  # the time of its last decision
         self._asked: tuple[str, float] | None = None  # type asked for at the depot, since
         self._left_alone: dict[str, float] = {}  # type -> until when it asks for others
         self.reveal = reveal
@@ -140,6 +140,20 @@ class DelivererAgent:
         if self.done:  # (it had found nothing left to fetch)
             self.done = False
             self.state = DelivererState.TO_SOURCE
+
+    @property
+    def _stuck(self) -> frozenset[int]:
+        """The robots it has heard busy (not WAITING) in one state for over `patience`, as of
+        its last decision (worked out only when a choice needs them: most decisions do not)."""
+        now, patience, waiting = self._clock, self.patience, AssemblerState.WAITING
+        return frozenset([j for j, (state, since) in self._heard_state.items()
+                          if state is not waiting and now - since > patience])
+
+    def _is_stuck(self, j: int) -> bool:
+        """j in `_stuck`, without the whole set."""
+        was = self._heard_state.get(j)
+        return was is not None and was[0] is not AssemblerState.WAITING and \
+            self._clock - was[1] > self.patience
 
     # -- decisions -----------------------------------------------------------------------
     def owner_of(self, q: np.ndarray, heard: dict[int, AssemblerBroadcast]) -> int | None:
@@ -271,12 +285,12 @@ class DelivererAgent:
         action = None
         target = None
 
+        seen, now = self._heard_state, obs.time
         for j, b in heard.items():  # when each robot it hears last changed its state
-            if self._heard_state.get(j, (None,))[0] is not b.state:
-                self._heard_state[j] = (b.state, obs.time)
-        self._stuck = frozenset(
-            j for j, (state, since) in self._heard_state.items()
-            if state is not AssemblerState.WAITING and obs.time - since > self.patience)
+            was = seen.get(j)
+            if was is None or was[0] is not b.state:
+                seen[j] = (b.state, now)
+        self._clock = now
 
         if obs.carrying is None:  # a new trip: nothing promised, no robot passed over yet
             self._passed = frozenset()
@@ -349,7 +363,7 @@ class DelivererAgent:
             if watch != self._watch:
                 self._watch, self._watch_since = watch, obs.time
         stuck = b is not None and (obs.time - self._watch_since > self.patience
-                                   or self.chosen in self._stuck)
+                                   or self._is_stuck(self.chosen))
         if stuck:
             self._passed = self._passed | {self.chosen}
         if b is None or stuck or (b.state is AssemblerState.WAITING

@@ -309,7 +309,7 @@ class BuildState:
     hears_a: np.ndarray | None = None  # [i, j]: assembler i hears assembler j
     hears_d: np.ndarray | None = None  # [j, i]: deliverer j hears assembler i
     near_a: list[list[int]] = field(default_factory=list)  # whom each assembler hears
-    near_d: list[list[int]] = field(default_factory=list)  # ... and each deliverer
+    near_d: list[tuple[int, ...]] = field(default_factory=list)  # ... and each deliverer
     everyone: bool = False  # every robot hears every assembler (the usual case)
     before: list[Enum] = field(default_factory=list)  # every agent's state as the round began
     tick: int = 0  # coverage ticks so far (a tick is due at tick * dt)
@@ -580,7 +580,7 @@ class KinematicWorld:
         # whom each robot hears, as index lists (worked out once per move, used every round)
         s.near_a = [[j for j in np.flatnonzero(row).tolist() if j != i]
                     for i, row in enumerate(s.hears_a)]
-        s.near_d = [np.flatnonzero(row).tolist() for row in s.hears_d]
+        s.near_d = [tuple(np.flatnonzero(row).tolist()) for row in s.hears_d]
         s.moved = False
 
     def _observe_assemblers(self) -> list[AssemblerObservation | None]:
@@ -654,28 +654,36 @@ class KinematicWorld:
         t, everyone = s.t, s.everyone
         broadcasts, memo, asked = s.broadcasts, s.d_team.memo, s.d_team.asked
         depot_bytes = self._depot_bytes
+        # (deliverers near one another hear the same assemblers: each set is made once)
+        # [heard, their identities, their (id, state)s]
+        sets: dict[tuple[int, ...] | None, list] = {}
         if everyone:
-            heard_all = tuple(broadcasts)
-            ids_all = tuple(map(id, broadcasts))
+            sets[None] = [tuple(broadcasts), tuple(map(id, broadcasts)), None]
+        stock_now = None  # (the depot's stock, read once)
         out: list[DelivererObservation | None] = []
         for j, (agent, m) in enumerate(zip(s.deliverers, s.d_movers, strict=True)):
             if j in s.d_quiet:
                 out.append(None)
                 continue
-            if everyone:
-                heard, near_ids = heard_all, ids_all
-            else:
-                heard = tuple([broadcasts[i] for i in s.near_d[j]])
-                near_ids = tuple(map(id, heard))
+            key = None if everyone else s.near_d[j]
+            got = sets.get(key)
+            if got is None:
+                heard = tuple([broadcasts[i] for i in key])
+                got = sets[key] = [heard, tuple(map(id, heard)), None]
+            heard, near_ids = got[0], got[1]
             if agent.state is DelivererState.IDLE:
                 # (one that waits for the assemblers to leave IDLE takes only their states
                 # from what they say: the first coverage changes the rest every round)
-                near_ids = tuple([(b.id, b.state) for b in heard])
+                if got[2] is None:
+                    got[2] = tuple([(b.id, b.state) for b in heard])
+                near_ids = got[2]
             p = m.position
             p_bytes = p.tobytes()
             at_depot = p_bytes == depot_bytes
             carrying = ledger.carried_type(j)
-            stock = ledger.stock() if at_depot else None
+            if at_depot and stock_now is None:
+                stock_now = ledger.stock()
+            stock = stock_now if at_depot else None
             sig = (p_bytes, _bytes(m.goal), carrying, stock, near_ids)
             if memo[j] is not None and memo[j][0] == sig:
                 out.append(None)
