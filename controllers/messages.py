@@ -8,7 +8,7 @@ agent's own memory) cannot be written against these types.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import Enum
 from typing import NamedTuple
 
@@ -182,4 +182,3 @@ class Command:
     target: int | str | tuple[str, ...] | None = None
     messages: tuple[tuple[int, Promise | Request], ...] = ()
     broadcast: AssemblerBroadcast | None = None
-    notes: dict = field(default_factory=dict)

@@ -577,10 +577,12 @@ class KinematicWorld:
             s.hears_a[:, silent] = False
             s.hears_d[:, silent] = False
         s.everyone = bool(s.hears_a.all() and s.hears_d.all())
-        # whom each robot hears, as index lists (worked out once per move, used every round)
-        s.near_a = [[j for j in np.flatnonzero(row).tolist() if j != i]
-                    for i, row in enumerate(s.hears_a)]
-        s.near_d = [tuple(np.flatnonzero(row).tolist()) for row in s.hears_d]
+        if not s.everyone:
+            # whom each robot hears, as index lists (worked out once per move, used every
+            # round; when everyone hears everyone, the rounds need none)
+            near_a = _heard_lists(s.hears_a)
+            s.near_a = [[j for j in row if j != i] for i, row in enumerate(near_a)]
+            s.near_d = _heard_lists(s.hears_d)
         s.moved = False
 
     def _observe_assemblers(self) -> list[AssemblerObservation | None]:
@@ -660,6 +662,7 @@ class KinematicWorld:
         if everyone:
             sets[None] = [tuple(broadcasts), tuple(map(id, broadcasts)), None]
         stock_now = None  # (the depot's stock, read once)
+        carried = ledger.carried_types(len(s.deliverers))
         out: list[DelivererObservation | None] = []
         for j, (agent, m) in enumerate(zip(s.deliverers, s.d_movers, strict=True)):
             if j in s.d_quiet:
@@ -680,7 +683,7 @@ class KinematicWorld:
             p = m.position
             p_bytes = p.tobytes()
             at_depot = p_bytes == depot_bytes
-            carrying = ledger.carried_type(j)
+            carrying = carried[j]
             if at_depot and stock_now is None:
                 stock_now = ledger.stock()
             stock = stock_now if at_depot else None
@@ -1015,6 +1018,16 @@ class KinematicWorld:
         s.record.rows.append(algorithm_row(s.t, positions, s.assemblers, s.deliverers,
                                            np.array([a.centre for a in s.assemblers]),
                                            masses, H, self.ledger))
+
+
+def _heard_lists(hears: np.ndarray) -> list[tuple[int, ...]]:
+    """Row by row, the columns that are True (one nonzero over the matrix, not one a row)."""
+    cols = np.nonzero(hears)[1].tolist()
+    out, k = [], 0
+    for n in hears.sum(axis=1).tolist():
+        out.append(tuple(cols[k:k + n]))
+        k += n
+    return out
 
 
 def _bytes(a: np.ndarray | None) -> bytes | None:

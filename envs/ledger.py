@@ -192,6 +192,14 @@ class PartLedger:
         part = self._by_holder[CARRIED].get(deliverer)
         return None if part is None else self.types[self.part_type[part]]
 
+    def carried_types(self, deliverers: int) -> list[str | None]:
+        """`carried_type` of deliverers 0 .. deliverers - 1, at once."""
+        carried, types, part_type = self._by_holder[CARRIED], self.types, self.part_type
+        out: list[str | None] = [None] * deliverers
+        for j, part in carried.items():
+            out[j] = types[part_type[part]]
+        return out
+
     def _need(self, status: int, holder: int) -> int:
         part = self._find(status, holder)
         if part is None:
