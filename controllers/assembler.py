@@ -312,7 +312,7 @@ class AssemblerAgent:
         if content is self._content_said and self._broadcast is not None:
             self._broadcast = self._broadcast.moved_to(np.array(position, dtype=float), time)
         else:
-            self._broadcast = AssemblerBroadcast(id=self.id, position=np.array(
+            self._broadcast = AssemblerBroadcast.made(id=self.id, position=np.array(
                 position, dtype=float), said_at=time, **content)
             self._content_said = content
         return self._broadcast
@@ -421,11 +421,11 @@ class AssemblerAgent:
             news = ids != self._heard_ids or covers != self._heard_covers
             self._heard_ids, self._heard_versions, self._heard_covers = ids, versions, covers
             if news:
-                self.roster.hear(obs.time, obs.position, raw)
+                self.roster.hear(obs.time, obs.position, raw, ids)
             else:
-                self.roster.still_hears(obs.time, obs.position, raw)
+                self.roster.still_hears(obs.time, obs.position, raw, ids)
         else:
-            self.roster.still_hears(obs.time, obs.position, raw)
+            self.roster.still_hears(obs.time, obs.position, raw, ids)
             if self.roster.team is team:
                 return False
         news = news or self.roster.team is not team  # (or a missing neighbour judged failed)
@@ -544,6 +544,9 @@ class AssemblerAgent:
         memory = self._memory
         for b in heard:
             memory[b.id] = b
+        if len(memory) == len(heard):  # (all it remembers is heard now, and on the team)
+            self._out_of_range = ()
+            return
         for j in [j for j in memory if j not in team]:
             del memory[j]
         here = {b.id for b in heard}

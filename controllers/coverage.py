@@ -68,14 +68,15 @@ class CoverageObservation:
     @functools.cached_property
     def cell_key(self) -> tuple:
         """The inputs its region depends on, exactly (the cell memo's key)."""
-        return (self.position.tobytes(), tuple(h.id for h in self.heard),
-                b"".join(h.position.tobytes() for h in self.heard), self.density_key)
+        heard = self.heard
+        return (self.position.tobytes(), tuple([h.id for h in heard]),
+                b"".join([h.position.tobytes() for h in heard]), self.density_key)
 
     @functools.cached_property
     def command_key(self) -> tuple:
         """The inputs its command depends on, exactly."""
-        return (*self.cell_key, tuple(h.mass for h in self.heard), self.team_size,
-                tuple(h.cost_rate for h in self.heard) if self.rate is not None else ())
+        return (*self.cell_key, tuple([h.mass for h in self.heard]), self.team_size,
+                tuple([h.cost_rate for h in self.heard]) if self.rate is not None else ())
 
 
 @dataclass(frozen=True)

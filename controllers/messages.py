@@ -8,6 +8,7 @@ agent's own memory) cannot be written against these types.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from enum import Enum
 from typing import NamedTuple
@@ -95,6 +96,18 @@ class AssemblerBroadcast:
         """Delta M^a + Delta M^d: what Algorithm 6 ranks assemblers by."""
         return float(sum(self.demand)) + self.removal_demand
 
+    @staticmethod
+    def made(**fields) -> AssemblerBroadcast:
+        """A broadcast from all its required fields, made as `moved_to` makes one (robots
+        make one every time what they say changes)."""
+        missing = _REQUIRED - fields.keys()
+        if missing:
+            raise TypeError(f"AssemblerBroadcast needs {', '.join(sorted(missing))}")
+        out = object.__new__(AssemblerBroadcast)
+        out.__dict__.update(_DEFAULTS)
+        out.__dict__.update(fields)
+        return out
+
     def moved_to(self, position: np.ndarray, time: float) -> AssemblerBroadcast:
         """The same broadcast sent from another position (a robot on the move resends it;
         made without the dataclass's field-by-field set-up, which costs more)."""
@@ -103,6 +116,11 @@ class AssemblerBroadcast:
         out.__dict__["position"] = position
         out.__dict__["said_at"] = time
         return out
+
+
+_DEFAULTS = {f.name: f.default for f in dataclasses.fields(AssemblerBroadcast)
+             if f.default is not dataclasses.MISSING}
+_REQUIRED = frozenset(f.name for f in dataclasses.fields(AssemblerBroadcast)) - _DEFAULTS.keys()
 
 
 @dataclass(frozen=True)

@@ -71,6 +71,7 @@ class Roster:
     gone: frozenset[int] = frozenset()
     #: when it last heard, whom, and where it was itself then
     _last: tuple = (0.0, (), np.zeros(2))
+    _last_ids: tuple[int, ...] = ()  # ... the ids of those it heard
     #: robots no longer heard that could not have left: (since when, last word, own
     #: position when it was last heard)
     _missing: dict = field(default_factory=dict)
@@ -83,14 +84,16 @@ class Roster:
     def size(self) -> int:
         return len(self.team)
 
-    def hear(self, time: float, position: np.ndarray, heard: Sequence[Announcement]) -> None:
-        here = tuple(b.id for b in heard)
+    def hear(self, time: float, position: np.ndarray, heard: Sequence[Announcement],
+             ids: tuple[int, ...] | None = None) -> None:
+        """`ids`: those of `heard`, where the caller has them."""
+        here = tuple([b.id for b in heard]) if ids is None else ids
         last_time, last_heard, last_position = self._last
-        if here != tuple(b.id for b in last_heard):  # someone fell silent or came in range
+        if here != self._last_ids:  # someone fell silent or came in range
             self._detect(time, here, last_time, last_heard, last_position)
         if self._missing:
             self._judge(time, here)
-        self._last = (time, heard, position)
+        self._last, self._last_ids = (time, heard, position), here
         gone, team = self.gone, self.team
         for b in heard:
             if b.gone is not gone and not b.gone <= gone:
@@ -102,9 +105,10 @@ class Roster:
         self.team = team - self.gone if self.gone & team else team
 
     def still_hears(self, time: float, position: np.ndarray,
-                    heard: Sequence[Announcement]) -> None:
+                    heard: Sequence[Announcement], ids: tuple[int, ...] | None = None) -> None:
         """The same robots heard again (nothing new in what they say): when and where."""
         self._last = (time, heard, position)
+        self._last_ids = tuple([b.id for b in heard]) if ids is None else ids
         if time + TICK_SLACK >= self.deadline:
             before = self.gone
             self._judge(time, tuple(b.id for b in heard))

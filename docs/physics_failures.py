@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import subprocess
 import sys
 import tempfile
@@ -50,13 +51,17 @@ def row(name: str, s: dict) -> str:
     fails = s["failures"]
     if fails and name.endswith("random"):
         f = fails[0]
-        name = f"{name} ({f['robot']} at {f['at']:.1f} s)"
+        robot = re.sub(r"(\d+)$", r" \1", f["robot"])
+        name = f"{name} ({robot} at {f['at']:.1f} s)"
     found = ", ".join(f"{f['detected_at'] - f['at']:.2f} s" for f in fails
                       if f["detected_at"] is not None and f["robot"].startswith("assembler"))
     balanced = ", ".join(f"{f['recovery_time']:.2f} s" for f in fails
                          if f.get("recovery_time") is not None)
+    if not s["completed"]:
+        name = f"{name}: {s['reason']}"
     return (f"| {name} | {s['parts_placed']}/{s['parts_required']} | "
-            f"{s['construction_time']:.1f} s | {s['parts_lost']} | {found} | {balanced} |")
+            f"{s['construction_time']:.1f} s | {s['parts_lost']} | {found} | {balanced} | "
+            f"{s['max_position_error_mm']:.3f} mm | {s['max_placement_gate_error_mm']:.2f} mm |")
 
 
 def main() -> None:
@@ -67,8 +72,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(args.workers) as pool:
         summaries = list(pool.map(lambda c: build(c, Path(tmp)), CASES))
     print("| seed, failures | completed | construction time | lost | found after "
-          "| re-balanced in |")
-    print("|---|---|---|---|---|---|")
+          "| re-balanced in | worst position error | worst gate |")
+    print("|---|---|---|---|---|---|---|---|")
     for (_, _, name), s in zip(CASES, summaries, strict=True):
         print(row(name, s))
 
