@@ -253,8 +253,8 @@ class _Team:
     #: a command with messages is never reused: its messages go out once (deliverers)
     once_if_messages: bool
     commands: list[Command] = field(default_factory=list)
-    memo: list[tuple[tuple, Command] | None] = field(default_factory=list)
-    asked: list[tuple[tuple, Enum] | None] = field(default_factory=list)
+    memo: list[tuple[tuple, Command, object] | None] = field(default_factory=list)
+    asked: list[tuple[tuple, Enum, object] | None] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.memo = [None] * len(self.agents)
@@ -270,9 +270,9 @@ class _Team:
                 kept.append(memo[i][1])
                 continue
             kept.append(cmd)
-            sig, state = asked[i]
+            sig, state, alive = asked[i]
             settled = agents[i].state is state and not (once and cmd.messages)
-            memo[i] = (sig, cmd) if settled else None
+            memo[i] = (sig, cmd, alive) if settled else None
         self.commands = kept
 
 
@@ -630,7 +630,7 @@ class KinematicWorld:
                 removed_slot=body.removed_slot, given_to=body.given_to))
             body.inbox = []
             body.received_from = body.placed_slot = body.removed_slot = body.given_to = None
-            asked[i] = (sig, agent.state)
+            asked[i] = (sig, agent.state, None)
         return out
 
     def _prefetch_regions(self) -> None:
@@ -695,7 +695,9 @@ class KinematicWorld:
                 id=j, time=t, position=p.copy(), goal=None if m.goal is None else m.goal.copy(),
                 arrived=m.arrived(), carrying=carrying, at_depot=at_depot, depot_stock=stock,
                 heard=heard))
-            asked[j] = (sig, agent.state)
+            # (the broadcasts are kept alive with the signature that names them by identity:
+            # an identity is never another broadcast's while the memo holds it)
+            asked[j] = (sig, agent.state, heard)
         return out
 
     # -- carrying commands out -------------------------------------------------------------
