@@ -138,6 +138,9 @@ class EqualMassCoverage:
         self.params = params or CoverageParams()
         self._memo: dict[tuple, object] = {}
         self._total_mass = density.total_mass
+        #: what worlds sharing this brain keep for one another (a kinematic world: the
+        #: build as its first coverage ended, by what that coverage follows from)
+        self.starts: dict[tuple, object] = {}
 
     def unit_mass(self, team_size: int | None = None, density: Density | None = None
                   ) -> float:

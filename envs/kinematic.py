@@ -10,6 +10,8 @@ and executes Commands.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Iterator
@@ -398,6 +400,8 @@ class KinematicWorld:
         self.state: BuildState | None = None  # from begin()
         self._silences: dict[int, float] = {}  # assembler: from when (`silence`)
         self._stops: dict[int, float] = {}  # deliverer: from when
+        self._start_key: tuple | None = None  # (prepare)
+        self._resumed = False  # its first coverage was copied from an earlier build's
         for f in config.failures:
             self.fail_robot(f.robot, f.at)
 
@@ -411,6 +415,7 @@ class KinematicWorld:
     def prepare(self) -> None:
         """Deploy the assemblers: the row `begin` starts from."""
         self._wall0 = time.perf_counter()
+        self._start_key = self._first_coverage_key()
         self._initial = initial_deployment(self.density.site, self.depot,
                                            self.config.assemblers, self.rng)
 
@@ -434,6 +439,8 @@ class KinematicWorld:
     def begin(self) -> Step:
         """The agents at the deployment row, the deliverers at the depot; the first coverage
         runs inside the agents, on coverage ticks that are events like any other."""
+        if self._resume_first_coverage():
+            return GO_ON
         cfg = self.config
         na, nd = cfg.assemblers, cfg.deliverers
         initial = self._initial
@@ -535,7 +542,9 @@ class KinematicWorld:
                                        self.ledger.spares))
         timing = {"wall_s": wall, "coverage_wall_s": first.wall,
                   "construction_wall_s": wall - first.wall,
-                  "events": len(rec.log.events)}
+                  "events": len(rec.log.events),
+                  # (its first coverage copied from an earlier build of the same key)
+                  "coverage_shared": self._resumed}
         trace = trace_arrays(rec.rows, coverage)
         trace["depot"] = self.depot
         return KinematicResult(summary, rec.log.events, trace, timing, coverage,
@@ -801,7 +810,9 @@ class KinematicWorld:
         silence, and finish the assemblies due then; over if nothing can happen any more or
         time is up."""
         s, cfg, ledger = self.state, self.config, self.ledger
+        ended = not s.first.done
         self._watch_first_coverage()
+        ended &= s.first.done
         if s.failures:
             note_detections(s.failures, s.assemblers, lambda k: k not in s.quiet,
                             round(s.t, 9))
@@ -852,6 +863,8 @@ class KinematicWorld:
                 (self._take_out if body.removing else self._place)(i, body)
         s.failing = dt == t_silence - s0
         self._record_frame()
+        if ended:
+            self._keep_first_coverage()
         return GO_ON
 
     def _next_tick(self) -> float:
@@ -891,6 +904,60 @@ class KinematicWorld:
         self._event(EventKind.FAILED, robot=robot, state=state.value, lost_part=lost)
         if lost is not None and (why := self.ledger.shortfall()) is not None:
             s.short = why
+
+    # -- a first coverage shared by builds that differ only after it -------------------------
+    def _first_coverage_key(self) -> tuple | None:
+        """What the first coverage follows from: everything but the assembly time, which
+        only construction reads (None: a build that keeps no start, one with failures, a
+        revealed density or a reconfiguration)."""
+        cfg = self.config
+        if (self.reveal or self.rebuild or self.switch or self.plan) is not None or \
+                cfg.failures or cfg.fail_random or self._silences or self._stops:
+            return None
+        bits = self.rng.bit_generator
+        seq = bits.seed_seq
+        return (id(self.truss), repr(dataclasses.replace(cfg, assembly_time=0.0)),
+                repr(bits.state), repr((seq.entropy, seq.spawn_key, seq.n_children_spawned)))
+
+    def _shared(self) -> dict:
+        """The objects a kept start shares with the world that resumes it (never copied:
+        the brain and its memo, whose cells robots tell apart by identity, the structure and
+        its rules)."""
+        brain = self.coverage
+        keep = [brain, self.truss, self.density, self.rules, self.types,
+                *brain._memo.values()]
+        return {id(x): x for x in keep}
+
+    def _keep_first_coverage(self) -> None:
+        """The build as its first coverage ended, kept in the brain for the next build of
+        the same key (a sweep's builds that differ only in T_a)."""
+        key = self._start_key
+        if key is None or key in self.coverage.starts:
+            return
+        self.coverage.starts[key] = self._copied((self.state, self.ledger, self.rng))
+
+    def _resume_first_coverage(self) -> bool:
+        """Start from a kept first coverage of this build's key, if there is one: a copy of
+        it, as this build would have reached it (its deliverers told this T_a)."""
+        kept = self.coverage.starts.get(self._start_key) if self._start_key else None
+        if kept is None:
+            return False
+        self.state, self.ledger, self.rng = self._copied(kept)
+        self.state.first.wall = time.perf_counter() - self._wall0  # (this build's own)
+        self._resumed = True
+        for d in self.state.deliverers:
+            d.metres_per_assembly = self.config.speed * self.config.assembly_time
+        return True
+
+    def _copied(self, kept: tuple) -> tuple:
+        """A deep copy of (state, ledger, rng), the shared objects left as they are; a
+        deliverer's memo names the broadcasts it heard by identity: the copies' now."""
+        memo = self._shared()
+        out = copy.deepcopy(kept, memo)
+        renamed = {old: id(new) for old, new in memo.items()}
+        team = out[0].d_team
+        team.memo = [m if m is None else _renamed(m, renamed) for m in team.memo]
+        return out
 
     def _watch_first_coverage(self) -> None:
         """At the end of an instant: a coverage tick's row of the first coverage, or its end
@@ -1020,6 +1087,15 @@ class KinematicWorld:
         s.record.rows.append(algorithm_row(s.t, positions, s.assemblers, s.deliverers,
                                            np.array([a.centre for a in s.assemblers]),
                                            masses, H, self.ledger))
+
+
+def _renamed(memo: tuple, renamed: dict[int, int]) -> tuple:
+    """A deliverer's memo entry with the identities in its signature made the copies'."""
+    sig, cmd, alive = memo
+    near = sig[-1]
+    if near and isinstance(near[0], int):
+        sig = (*sig[:-1], tuple([renamed[k] for k in near]))
+    return (sig, cmd, alive)
 
 
 def _heard_lists(hears: np.ndarray) -> list[tuple[int, ...]]:

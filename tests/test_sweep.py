@@ -31,6 +31,50 @@ def test_sweep_builds_are_the_single_builds():
     assert run_sweep("a-bridge", seeds=(0, 3), grid=GRID, workers=2) == points
 
 
+def _same_run(a, b) -> None:
+    import numpy as np
+
+    assert a.summary == b.summary and a.events == b.events
+    assert a.trace.keys() == b.trace.keys()
+    for k in a.trace:
+        assert np.array_equal(a.trace[k], b.trace[k]), k
+
+
+def test_a_first_coverage_is_shared_only_by_builds_that_differ_after_it():
+    """Builds that differ only in T_a start construction from one first coverage (a copy of
+    the build as it ended); what they build is what each builds alone, bit for bit. Another
+    seed, another team or a build with failures runs its own."""
+    import numpy as np
+
+    from trussim.envs.failures import parse_failure
+    from trussim.envs.kinematic import KinematicConfig, KinematicWorld
+    from trussim.models.truss import load_structure
+
+    truss = load_structure("a-bridge")
+
+    def build(brain=None, seed=0, **kw):
+        cfg = KinematicConfig(**{"assemblers": 4, "deliverers": 4, **kw})
+        world = KinematicWorld(truss, cfg, np.random.default_rng(seed), coverage=brain)
+        return world.run(), world.coverage
+
+    first, brain = build(assembly_time=5.0)
+    assert not first.timing["coverage_shared"] and len(brain.starts) == 1
+    shared, _ = build(brain, assembly_time=20.0)
+    assert shared.timing["coverage_shared"]
+    _same_run(shared, build(assembly_time=20.0)[0])
+    assert shared.summary["construction_time"] != first.summary["construction_time"]
+    # (local-travel's deliverers weigh travel by T_a: told the new one, they rank as alone)
+    _, travel = build(assembly_time=5.0, policy="local-travel")
+    shared, _ = build(travel, assembly_time=20.0, policy="local-travel")
+    assert shared.timing["coverage_shared"]
+    _same_run(shared, build(assembly_time=20.0, policy="local-travel")[0])
+    for seed, kw in ((1, {}), (0, {"deliverers": 8}),
+                     (0, {"spares": 1, "failures": (parse_failure("assembler:1@100"),)})):
+        own, _ = build(brain, seed, assembly_time=20.0, **kw)
+        assert not own.timing["coverage_shared"]
+        _same_run(own, build(None, seed, assembly_time=20.0, **kw)[0])
+
+
 def test_coverage_brain_of_another_build_is_refused():
     import numpy as np
 
