@@ -161,3 +161,14 @@ def test_two_reproductions_into_one_folder_keep_both_sections(tmp_path):
         pool.map(_write_many, [(tmp_path, "fig5"), (tmp_path, "team")])
     text = (tmp_path / REPORT).read_text()
     assert "| fig5-29 |" in text and "| team-29 |" in text
+
+
+def test_a_figure_table_keeps_its_floats_whole_and_its_columns_in_order(tmp_path):
+    from trussim.reproduce.runs import write_records
+
+    x = 0.1 + 0.2  # (0.30000000000000004: a rounding would lose the last digit)
+    write_records(tmp_path / "t.csv", ("seed", "time", "done"),
+                  [{"done": True, "time": x, "seed": 3, "extra": "left out"}])
+    rows = list(csv.reader((tmp_path / "t.csv").open()))
+    assert rows == [["seed", "time", "done"], ["3", repr(x), "True"]]
+    assert float(rows[1][1]) == x

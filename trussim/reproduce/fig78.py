@@ -9,8 +9,6 @@ density function"): the same builds without Eq. 12's feed-forward F_i.
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from pathlib import Path
 
@@ -40,7 +38,7 @@ def _measures(summary, trace) -> dict:
 
 
 def run(ctx: Context) -> Section:
-    from trussim.reproduce.runs import kept_runs
+    from trussim.reproduce.runs import kept_runs, write_records
 
     seven, eight = ctx.figure_folder("fig7"), ctx.figure_folder("fig8")
     runs = kept_runs(ctx, "fig7", {"structure": STRUCTURE, "world": "kinematic",
@@ -54,14 +52,8 @@ def run(ctx: Context) -> Section:
     on = [r for r in rows if r["feed_forward"]]
     off = [r for r in rows if not r["feed_forward"]]
     _plot(on[0], eight / "fig8.png")
-    out = io.StringIO()
-    w = csv.writer(out, lineterminator="\n")
-    keys = ("seed", "feed_forward", "completed", "time", "H_max", "H_mean", "spread_max",
-            "spread_q95")
-    w.writerow(keys)
-    for r in rows:
-        w.writerow([repr(r[k]) if isinstance(r[k], float) else r[k] for k in keys])
-    (eight / "fig8.csv").write_text(out.getvalue(), encoding="utf-8")
+    write_records(eight / "fig8.csv", ("seed", "feed_forward", "completed", "time", "H_max",
+                                       "H_mean", "spread_max", "spread_q95"), rows)
     done = sum(r["completed"] for r in on)
 
     def mean(rs: list[dict], k: str) -> float:
@@ -129,7 +121,7 @@ PHYSICS_TIME = 9000.0
 
 
 def run_physics(ctx: Context) -> Section:
-    from trussim.reproduce.runs import physics_runs, setting, video_frames
+    from trussim.reproduce.runs import physics_runs, setting, video_frames, write_records
 
     runs = physics_runs(ctx, "fig7", {"structure": PHYSICS_STRUCTURE, "assemblers": TEAM,
                                       "deliverers": TEAM, "order": "connected",
@@ -140,13 +132,8 @@ def run_physics(ctx: Context) -> Section:
     video_frames(runs[0].folder, (0.15 * end, 0.5 * end, math.inf), seven / "fig7-physics.png",
                  3)
     _plot(rows[0], eight / "fig8-physics.png")
-    keys = ("seed", "completed", "time", "H_max", "H_mean", "spread_max", "spread_q95")
-    out = io.StringIO()
-    w = csv.writer(out, lineterminator="\n")
-    w.writerow(keys)
-    for r in rows:
-        w.writerow([repr(r[k]) if isinstance(r[k], float) else r[k] for k in keys])
-    (eight / "fig8-physics.csv").write_text(out.getvalue(), encoding="utf-8")
+    write_records(eight / "fig8-physics.csv", ("seed", "completed", "time", "H_max", "H_mean",
+                                               "spread_max", "spread_q95"), rows)
     done = sum(r["completed"] for r in rows)
     flat = max(r["H_max"] for r in rows)
     q95 = float(np.mean([r["spread_q95"] for r in rows]))

@@ -30,7 +30,7 @@ def _row(seed: int, s) -> dict:
 
 
 def run(ctx: Context) -> Section:
-    from trussim.reproduce.runs import kept_runs
+    from trussim.reproduce.runs import kept_runs, write_records
 
     folder = ctx.figure_folder("fig9")
     runs = kept_runs(ctx, "fig9", {"structure": TARGET, "world": "kinematic",
@@ -38,14 +38,8 @@ def run(ctx: Context) -> Section:
                      (("rebuild_from", (SOURCE, None)),))
     rows = [_row(r.seed, r.summary) for r in runs]
     _pictures(next(r.folder for r in runs if r.seed == 0 and r.params["rebuild_from"]), folder)
-    keys = ("seed", "rebuild", "completed", "time", "spread", "kept", "moved", "returned",
-            "from_depot", "taken_out")
-    out = io.StringIO()
-    w = csv.writer(out, lineterminator="\n")
-    w.writerow(keys)
-    for r in rows:
-        w.writerow([repr(r[k]) if isinstance(r[k], float) else r[k] for k in keys])
-    (folder / "fig9.csv").write_text(out.getvalue(), encoding="utf-8")
+    write_records(folder / "fig9.csv", ("seed", "rebuild", "completed", "time", "spread", "kept",
+                                        "moved", "returned", "from_depot", "taken_out"), rows)
     re = [r for r in rows if r["rebuild"]]
     scratch = [r for r in rows if not r["rebuild"]]
     done = sum(r["completed"] for r in re)

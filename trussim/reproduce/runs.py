@@ -9,7 +9,9 @@ with fewer runs than the kinematic rows: each is minutes of MuJoCo.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import csv
+import io
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +25,17 @@ SWEEP = "physics-sweep"
 BUILDS = "builds"
 #: snapshot size, as the build video's frames
 FRAME = (640, 480)
+
+
+def write_records(path: Path, keys: Sequence[str], records: Iterable[Mapping]) -> None:
+    """A figure's table of `records` by `keys`, floats in full (`repr`: the CSV holds the
+    numbers the report quotes, not roundings of them)."""
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(keys)
+    for r in records:
+        w.writerow([repr(r[k]) if isinstance(r[k], float) else r[k] for k in keys])
+    path.write_text(out.getvalue(), encoding="utf-8")
 
 
 @dataclass(frozen=True)
