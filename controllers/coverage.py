@@ -148,6 +148,11 @@ class EqualMassCoverage:
         total = self._total_mass if density is None else density.total_mass
         return total / (team_size or self.n_robots)
 
+    def remembered(self) -> list:
+        """Every region and command it remembers (what a copy of a robot that holds one must
+        share, not copy: robots tell regions apart by identity)."""
+        return list(self._memo.values())
+
     def _remember(self, key: tuple, value):
         if len(self._memo) >= MEMO_SIZE:
             self._memo.clear()

@@ -145,9 +145,7 @@ class DelivererAgent:
     def _stuck(self) -> frozenset[int]:
         """The robots it has heard busy (not WAITING) in one state for over `patience`, as of
         its last decision (worked out only when a choice needs them: most decisions do not)."""
-        now, patience, waiting = self._clock, self.patience, AssemblerState.WAITING
-        return frozenset([j for j, (state, since) in self._heard_state.items()
-                          if state is not waiting and now - since > patience])
+        return frozenset([j for j in self._heard_state if self._is_stuck(j)])
 
     def _is_stuck(self, j: int) -> bool:
         """j in `_stuck`, without the whole set."""

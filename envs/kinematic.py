@@ -911,7 +911,7 @@ class KinematicWorld:
         only construction reads (None: a build that keeps no start, one with failures, a
         revealed density or a reconfiguration)."""
         cfg = self.config
-        if (self.reveal or self.rebuild or self.switch or self.plan) is not None or \
+        if (self.reveal or self.rebuild or self.switch) is not None or \
                 cfg.failures or cfg.fail_random or self._silences or self._stops:
             return None
         bits = self.rng.bit_generator
@@ -925,7 +925,7 @@ class KinematicWorld:
         its rules)."""
         brain = self.coverage
         keep = [brain, self.truss, self.density, self.rules, self.types,
-                *brain._memo.values()]
+                *brain.remembered()]
         return {id(x): x for x in keep}
 
     def _keep_first_coverage(self) -> None:
