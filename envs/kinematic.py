@@ -340,13 +340,17 @@ class KinematicWorld:
     def __init__(self, truss: Truss, config: KinematicConfig, rng: np.random.Generator,
                  coverage_params: CoverageParams | None = None,
                  coverage: EqualMassCoverage | None = None,
-                 rebuild: Reconfiguration | None = None, switch: Reconfiguration | None = None):
+                 rebuild: Reconfiguration | None = None, switch: Reconfiguration | None = None,
+                 trace: bool = True):
         """`coverage`, if given, is another world's coverage brain for the same structure and
         team size, handed on so that builds of a sweep share its memo of regions (a pure
         speed-up: the same inputs give the same regions). `rebuild`: a reconfiguration of
         its `source` into its `target` (Sec. IV-C); `truss` is then its union. `switch`: the
         build is of its `source` from nothing, until `config.switch_at`, when its `target`
-        is given and what stands by then is reconfigured into it."""
+        is given and what stands by then is reconfigured into it. `trace`: False for a
+        build whose trace.npz no one reads (a sweep's that keeps no run folder): it records
+        no frames, unless failures need them for their recovery times; its summary and
+        events are the same."""
         if (rebuild or switch) is not None and truss is not (rebuild or switch).union:
             raise ConfigError("a reconfiguration is built over its union truss")
         if (switch is None) != (config.switch_at is None) or (switch and rebuild):
@@ -401,6 +405,13 @@ class KinematicWorld:
         self._silences: dict[int, float] = {}  # assembler: from when (`silence`)
         self._stops: dict[int, float] = {}  # deliverer: from when
         self._start_key: tuple | None = None  # (prepare)
+        self._trace = trace
+        self._frames = True  # (prepare: whether it records trace frames)
+        #: a deliverer on its way is asked again only when whom it hears, or their states,
+        #: change: true where its choices read neither where it is nor what it is told on the
+        #: way (no revealed density, no reconfiguration, no travel-weighing policy)
+        self._lean_on_the_way = (self.reveal is None and rebuild is None and switch is None
+                                 and config.policy != "local-travel")
         self._resumed = False  # its first coverage was copied from an earlier build's
         for f in config.failures:
             self.fail_robot(f.robot, f.at)
@@ -416,6 +427,8 @@ class KinematicWorld:
         """Deploy the assemblers: the row `begin` starts from."""
         self._wall0 = time.perf_counter()
         self._start_key = self._first_coverage_key()
+        self._frames = self._trace or bool(self._silences or self._stops
+                                           or self.config.fail_random)
         self._initial = initial_deployment(self.density.site, self.depot,
                                            self.config.assemblers, self.rng)
 
@@ -672,6 +685,7 @@ class KinematicWorld:
             sets[None] = [tuple(broadcasts), tuple(map(id, broadcasts)), None]
         stock_now = None  # (the depot's stock, read once)
         carried = ledger.carried_types(len(s.deliverers))
+        lean = self._lean_on_the_way
         out: list[DelivererObservation | None] = []
         for j, (agent, m) in enumerate(zip(s.deliverers, s.d_movers, strict=True)):
             if j in s.d_quiet:
@@ -693,10 +707,20 @@ class KinematicWorld:
             p_bytes = p.tobytes()
             at_depot = p_bytes == depot_bytes
             carrying = carried[j]
-            if at_depot and stock_now is None:
-                stock_now = ledger.stock()
-            stock = stock_now if at_depot else None
-            sig = (p_bytes, _bytes(m.goal), carrying, stock, near_ids)
+            goal_bytes = _bytes(m.goal)
+            if lean and agent.state in _ON_THE_WAY and not at_depot and \
+                    goal_bytes is not None and p_bytes != goal_bytes:
+                # (a deliverer on its way decides nothing until it arrives: it notes only
+                # who it hears in which state, so where it is on the way is no input)
+                if got[2] is None:
+                    got[2] = tuple([(b.id, b.state) for b in heard])
+                stock = None
+                sig = (_ON_THE_WAY, goal_bytes, carrying, got[2])
+            else:
+                if at_depot and stock_now is None:
+                    stock_now = ledger.stock()
+                stock = stock_now if at_depot else None
+                sig = (p_bytes, goal_bytes, carrying, stock, near_ids)
             if memo[j] is not None and memo[j][0] == sig:
                 out.append(None)
                 continue
@@ -1079,6 +1103,8 @@ class KinematicWorld:
 
     def _record_frame(self) -> None:
         """One trace.npz frame at the present time."""
+        if not self._frames:
+            return
         s = self.state
         n, dim = len(s.movers), self.config.dim
         positions = np.array([m.position for m in s.movers]).reshape(n, dim)
@@ -1087,6 +1113,10 @@ class KinematicWorld:
         s.record.rows.append(algorithm_row(s.t, positions, s.assemblers, s.deliverers,
                                            np.array([a.centre for a in s.assemblers]),
                                            masses, H, self.ledger))
+
+
+#: deliverer states in which one that has not arrived only travels (`_observe_deliverers`)
+_ON_THE_WAY = frozenset({DelivererState.TO_SOURCE, DelivererState.TO_TARGET})
 
 
 def _renamed(memo: tuple, renamed: dict[int, int]) -> tuple:

@@ -1,11 +1,14 @@
 """The kinematic world: complete builds, the paper's balance result, determinism, faults."""
 
+import json
 
 import numpy as np
 import pytest
 
 import trussim
 from trussim.controllers.construction import BuildRules, resolve_order
+from trussim.envs import kinematic
+from trussim.envs.failures import parse_failure
 from trussim.envs.kinematic import KinematicConfig, KinematicWorld
 from trussim.envs.ledger import PLACED
 from trussim.errors import ConfigError
@@ -15,6 +18,11 @@ from trussim.models.truss import load_structure, parse_structure
 def run(structure="a-bridge", seed=0, **kw):
     truss = load_structure(structure) if isinstance(structure, str) else structure
     return KinematicWorld(truss, KinematicConfig(**kw), np.random.default_rng(seed)).run()
+
+
+def same_summary(a: dict, b: dict) -> bool:
+    """Equal summaries, a NaN equal to a NaN (a cost not measured in either)."""
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 
 def test_ten_and_ten_build_the_a_bridge():
@@ -76,6 +84,46 @@ def test_same_seed_same_result_and_seeds_differ():
         assert np.array_equal(a.trace[k], b.trace[k]), k
     assert a.events == b.events
     assert a.events != c.events
+
+
+@pytest.mark.parametrize("kw", [
+    dict(assemblers=4, deliverers=8, assembly_time=5.0),
+    dict(assemblers=10, deliverers=40, assembly_time=20.0),  # (not all hear all at 6 m; some
+    # deliverers wait out their patience with a robot that is long at work)
+    dict(assemblers=3, deliverers=6, policy="probabilistic", fail_random=1, spares=2),
+])
+def test_asking_every_agent_every_round_changes_nothing(monkeypatch, kw):
+    """The world reuses a settled agent's command while its inputs stay the same (and a
+    deliverer's on its way while whom it hears and their states do): a pure speed-up. A
+    build whose agents are all asked at every round is the same build."""
+    reused = run(**kw)
+    keep = kinematic._Team.keep
+
+    def forget(team, commands):
+        keep(team, commands)
+        team.memo = [None] * len(team.memo)
+
+    monkeypatch.setattr(kinematic._Team, "keep", forget)
+    asked = run(**kw)
+    assert same_summary(asked.summary, reused.summary)
+    assert asked.events == reused.events
+    assert asked.summary["completed"]
+
+
+def test_a_build_without_trace_frames_is_the_same_build():
+    """A sweep's build whose run folder is not written records no trace frames (unless
+    failures need them): its summary and events are those of the build that does."""
+    truss = load_structure("a-bridge")
+    for kw in (dict(assemblers=4, deliverers=8, assembly_time=5.0),
+               dict(assemblers=4, deliverers=4, spares=2,
+                    failures=(parse_failure("assembler:1@150"),))):
+        cfg = KinematicConfig(**kw)
+        full = KinematicWorld(truss, cfg, np.random.default_rng(3)).run()
+        lean = KinematicWorld(truss, cfg, np.random.default_rng(3), trace=False).run()
+        assert same_summary(lean.summary, full.summary) and lean.events == full.events
+        frames = len(lean.trace.get("t", ()))
+        assert frames == (len(full.trace["t"]) if kw.get("failures") else 0)
+    assert full.summary["failures"][0]["recovery_time"] is not None
 
 
 def test_max_time_ends_the_run_with_a_reason():

@@ -384,7 +384,7 @@ def run_kinematic(plan: BuildPlan, *, coverage=None, interrupt: Interrupt | None
     same may share (`coverage`; its memo gives what the computation would, bit for bit)."""
     truss, seed, config, out = plan.truss, plan.seed, plan.config, plan.out
     world = KinematicWorld(truss, config, np.random.default_rng(seed), coverage=coverage,
-                           rebuild=plan.rebuild, switch=plan.switch)
+                           rebuild=plan.rebuild, switch=plan.switch, trace=out is not None)
     result = world.run(interrupt=interrupt, progress=report)
     summary = dict(result.summary, seed=seed)
     if out is not None:
