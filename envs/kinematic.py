@@ -149,22 +149,32 @@ class _Mover:
     position: np.ndarray
     goal: np.ndarray | None = None
     travelled: float = 0.0
+    #: (position, goal, delta, distance) as last worked out: the clock asks every mover's
+    #: time to its goal, then moves it, from the same two arrays (never changed in place)
+    _way: tuple | None = field(default=None, repr=False)
 
     def arrived(self) -> bool:
         return self.goal is None or self.position.tobytes() == self.goal.tobytes()
 
+    def _delta(self) -> tuple[np.ndarray, float]:
+        way = self._way
+        if way is not None and way[0] is self.position and way[1] is self.goal:
+            return way[2], way[3]
+        delta = self.goal - self.position
+        d = math.sqrt(float(delta @ delta))
+        self._way = (self.position, self.goal, delta, d)
+        return delta, d
+
     def time_to_goal(self, speed: float) -> float:
         if self.goal is None:
             return np.inf
-        delta = self.goal - self.position
-        d = math.sqrt(float(delta @ delta))
+        d = self._delta()[1]
         return d / speed if d > 0 else np.inf
 
     def advance(self, dt: float, speed: float) -> None:
         if self.goal is None:
             return
-        delta = self.goal - self.position
-        d = math.sqrt(float(delta @ delta))
+        delta, d = self._delta()
         if d == 0.0:
             return
         step = speed * dt
@@ -590,10 +600,11 @@ class KinematicWorld:
     def _hear(self) -> None:
         """Who hears whom: it changes only when the robots move."""
         s, r, dim = self.state, self.config.comm_range, self.config.dim
-        a_pos = np.array([b.mover.position for b in s.bodies]).reshape(len(s.bodies), dim)
-        d_pos = np.array([m.position for m in s.d_movers]).reshape(len(s.d_movers), dim)
-        s.hears_a = np.linalg.norm(a_pos[:, None, :] - a_pos[None, :, :], axis=2) <= r
-        s.hears_d = np.linalg.norm(d_pos[:, None, :] - a_pos[None, :, :], axis=2) <= r
+        na = len(s.bodies)
+        # (every robot against every assembler at once: movers are the assemblers first)
+        pos = np.array([m.position for m in s.movers]).reshape(len(s.movers), dim)
+        hears = np.linalg.norm(pos[:, None, :] - pos[None, :na, :], axis=2) <= r
+        s.hears_a, s.hears_d = hears[:na], hears[na:]
         if s.quiet:
             silent = list(s.quiet)
             s.hears_a[:, silent] = False

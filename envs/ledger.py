@@ -218,7 +218,8 @@ class PartLedger:
         came out put away (in a slot or the depot). A part a deliverer took from the depot
         does not count: as in a build from nothing, one fetched as the last slot filled
         leaves the structure finished."""
-        return bool(np.array_equal(self.slot_placed, self.goal)) and not self._out
+        # (two bool arrays of one shape: equal bytes, equal arrays; the worlds ask every round)
+        return self.slot_placed.tobytes() == self.goal.tobytes() and not self._out
 
     def work_total(self) -> int:
         """Slots to fill, and (a reconfiguration) to empty."""
