@@ -1,6 +1,7 @@
 """Fingerprints of kinematic builds, to hold a speed-up to "bit for bit": the summary and a hash
 of the events and of every trace.npz array of each Fig. 4 build (brains shared by team size,
-as in a sweep) and of two builds with failures.
+as in a sweep), of two builds with failures, and of builds the sweep has none of: one in order,
+a reconfiguration, a new target mid-build and one by the travel-weighing policy.
 
     .venv/bin/python docs/kinematic_fingerprint.py OUT.json [--seeds 0,1]
     .venv/bin/python docs/kinematic_fingerprint.py --compare BEFORE.json AFTER.json
@@ -21,10 +22,37 @@ import numpy as np
 from trussim.envs.failures import parse_failure
 from trussim.envs.kinematic import KinematicConfig, KinematicWorld
 from trussim.envs.sweep import fig4_grid
+from trussim.models.reconfig import reconfiguration
 from trussim.models.truss import load_structure
 
 FAILURES = ((4, 4, 20.0, ("assembler:1@230", "assembler:2@400", "deliverer:0@200")),
             (10, 10, 5.0, ("assembler:3@100",)))
+
+
+def _print(r) -> list[str]:
+    h = hashlib.sha256()
+    for k in sorted(r.trace):
+        h.update(k.encode())
+        h.update(np.ascontiguousarray(r.trace[k]).tobytes())
+    h.update(json.dumps(r.events, sort_keys=True, default=str).encode())
+    return [json.dumps(r.summary, sort_keys=True, default=str), h.hexdigest()]
+
+
+def others(seed: int) -> dict[str, list[str]]:
+    """Construction in order, A to M, A then M from 300 s, and local-travel (4 + 4)."""
+    rng = np.random.default_rng
+    team = {"assemblers": 4, "deliverers": 4}
+    a, m = load_structure("a-bridge"), load_structure("m-bridge")
+    rb = reconfiguration(a, m)
+    worlds = {
+        "ordered": KinematicWorld(a, KinematicConfig(**team, order="connected"), rng(seed)),
+        "a-to-m": KinematicWorld(rb.union, KinematicConfig(**team), rng(seed), rebuild=rb),
+        "switch": KinematicWorld(rb.union, KinematicConfig(**team, switch_at=300.0),
+                                 rng(seed), switch=rb),
+        "local-travel": KinematicWorld(a, KinematicConfig(**team, policy="local-travel",
+                                                          assembly_time=5.0), rng(seed)),
+    }
+    return {f"{seed}-{name}": _print(w.run()) for name, w in worlds.items()}
 
 
 def fingerprints(seeds: list[int]) -> dict[str, list[str]]:
@@ -41,15 +69,9 @@ def fingerprints(seeds: list[int]) -> dict[str, list[str]]:
                 kw.update(spares=1, failures=tuple(parse_failure(f) for f in fails))
             world = KinematicWorld(truss, KinematicConfig(**kw), np.random.default_rng(seed),
                                    coverage=brain)
-            r = world.run()
+            out[f"{seed}-{na}-{nd}-{ta}-{len(fails)}"] = _print(world.run())
             brain = world.coverage
-            h = hashlib.sha256()
-            for k in sorted(r.trace):
-                h.update(k.encode())
-                h.update(np.ascontiguousarray(r.trace[k]).tobytes())
-            h.update(json.dumps(r.events, sort_keys=True, default=str).encode())
-            out[f"{seed}-{na}-{nd}-{ta}-{len(fails)}"] = [
-                json.dumps(r.summary, sort_keys=True, default=str), h.hexdigest()]
+        out.update(others(seed))
     return out
 
 

@@ -118,14 +118,24 @@ class Density:
         gauss_mass = float(self.weights.sum())
         floor_mass = self.floor * self.site.volume
         total = gauss_mass + floor_mass
+        if not total > 0:
+            raise ConfigError("the density has no mass to sample from")
         for _ in range(10_000):
             if rng.random() * total < floor_mass:
                 return rng.uniform(self.site.lower, self.site.upper)
-            k = rng.choice(self.weights.size, p=self.weights / gauss_mass)
+            # (one Gaussian by its weight: what rng.choice(G, p=w / sum w) draws, the same
+            # double consumed, its cumulative weights worked out once)
+            k = int(self._weight_cdf.searchsorted(rng.random(), side="right"))
             q = self.centres[k] + self.sigma * rng.standard_normal(self.dim)
             if self.site.contains(q):
                 return q
         raise ConfigError("could not sample the density inside the site")  # pragma: no cover
+
+    @functools.cached_property
+    def _weight_cdf(self) -> np.ndarray:
+        cdf = (self.weights / float(self.weights.sum())).cumsum()
+        cdf /= cdf[-1]
+        return cdf
 
     def with_weights(self, weights: np.ndarray, floor: float | None = None) -> Density:
         """The same mixture with new weights (time-varying and difference densities)."""
