@@ -44,6 +44,8 @@ of 240 parts).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from trussim.controllers.messages import (
@@ -152,6 +154,18 @@ class DelivererAgent:
         was = self._heard_state.get(j)
         return was is not None and was[0] is not AssemblerState.WAITING and \
             self._clock - was[1] > self.patience
+
+    def patience_ends(self) -> float:
+        """ToASSEMBLY: when its patience with the chosen robot (or with the state it is in)
+        first runs out, as of its last decision (-inf in any other case). Until then it passes
+        the robot over only for what that robot says, so a world that asks only on change
+        need not ask it when only the others' broadcasts change."""
+        if self.state is not DelivererState.TO_ASSEMBLY or self._watch is None \
+                or self._watch[0] != self.chosen:
+            return -math.inf
+        was = self._heard_state.get(self.chosen)
+        since = self._watch_since if was is None else min(self._watch_since, was[1])
+        return since + self.patience
 
     # -- decisions -----------------------------------------------------------------------
     def owner_of(self, q: np.ndarray, heard: dict[int, AssemblerBroadcast]) -> int | None:

@@ -1,7 +1,8 @@
 """Fingerprints of kinematic builds, to hold a speed-up to "bit for bit": the summary and a hash
 of the events and of every trace.npz array of each Fig. 4 build (brains shared by team size,
 as in a sweep), of two builds with failures, and of builds the sweep has none of: one in order,
-a reconfiguration, a new target mid-build and one by the travel-weighing policy.
+a reconfiguration, a new target mid-build, one by the travel-weighing policy and one
+whose assemblies outlast a deliverer's patience.
 
     .venv/bin/python docs/kinematic_fingerprint.py OUT.json [--seeds 0,1]
     .venv/bin/python docs/kinematic_fingerprint.py --compare BEFORE.json AFTER.json
@@ -39,7 +40,8 @@ def _print(r) -> list[str]:
 
 
 def others(seed: int) -> dict[str, list[str]]:
-    """Construction in order, A to M, A then M from 300 s, and local-travel (4 + 4)."""
+    """Construction in order, A to M, A then M from 300 s, local-travel (4 + 4), and 2 + 8
+    with T_a = 150 s."""
     rng = np.random.default_rng
     team = {"assemblers": 4, "deliverers": 4}
     a, m = load_structure("a-bridge"), load_structure("m-bridge")
@@ -51,6 +53,9 @@ def others(seed: int) -> dict[str, list[str]]:
                                  rng(seed), switch=rb),
         "local-travel": KinematicWorld(a, KinematicConfig(**team, policy="local-travel",
                                                           assembly_time=5.0), rng(seed)),
+        # (assemblies longer than a deliverer's patience)
+        "patience": KinematicWorld(a, KinematicConfig(assemblers=2, deliverers=8,
+                                                      assembly_time=150.0), rng(seed)),
     }
     return {f"{seed}-{name}": _print(w.run()) for name, w in worlds.items()}
 

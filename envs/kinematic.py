@@ -727,6 +727,17 @@ class KinematicWorld:
                     got[2] = tuple([(b.id, b.state) for b in heard])
                 stock = None
                 sig = (_ON_THE_WAY, goal_bytes, carrying, got[2])
+            elif lean and agent.state is DelivererState.TO_ASSEMBLY and not at_depot and \
+                    t + _PATIENCE_MARGIN < agent.patience_ends():
+                # (one that goes to or waits at its chosen robot, its patience not yet run
+                # out, changes its mind only for what that robot says: the others' broadcasts
+                # are no input until then, but who it hears in which states is)
+                if got[2] is None:
+                    got[2] = tuple([(b.id, b.state) for b in heard])
+                chosen = agent.chosen
+                said = id(broadcasts[chosen]) if any(i == chosen for i, _ in got[2]) else None
+                stock = None
+                sig = (_WAITING_ON, p_bytes, goal_bytes, carrying, said, got[2])
             else:
                 if at_depot and stock_now is None:
                     stock_now = ledger.stock()
@@ -1128,6 +1139,10 @@ class KinematicWorld:
 
 #: deliverer states in which one that has not arrived only travels (`_observe_deliverers`)
 _ON_THE_WAY = frozenset({DelivererState.TO_SOURCE, DelivererState.TO_TARGET})
+#: the tag of the signature of a deliverer in ToASSEMBLY before its patience runs out, and
+#: how long before that (s) it goes back to the whole signature (a float's rounding apart)
+_WAITING_ON = "waiting on"
+_PATIENCE_MARGIN = 1e-6
 
 
 def _renamed(memo: tuple, renamed: dict[int, int]) -> tuple:
@@ -1136,6 +1151,8 @@ def _renamed(memo: tuple, renamed: dict[int, int]) -> tuple:
     near = sig[-1]
     if near and isinstance(near[0], int):
         sig = (*sig[:-1], tuple([renamed[k] for k in near]))
+    elif sig[0] == _WAITING_ON and sig[4] is not None:
+        sig = (*sig[:4], renamed[sig[4]], sig[5])
     return (sig, cmd, alive)
 
 

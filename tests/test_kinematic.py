@@ -91,6 +91,8 @@ def test_same_seed_same_result_and_seeds_differ():
     dict(assemblers=10, deliverers=40, assembly_time=20.0),  # (not all hear all at 6 m; some
     # deliverers wait out their patience with a robot that is long at work)
     dict(assemblers=3, deliverers=6, policy="probabilistic", fail_random=1, spares=2),
+    # (an assembly longer than a deliverer's patience: waiting ones pass the robot over)
+    dict(assemblers=2, deliverers=8, assembly_time=150.0),
 ])
 def test_asking_every_agent_every_round_changes_nothing(monkeypatch, kw):
     """The world reuses a settled agent's command while its inputs stay the same (and a
