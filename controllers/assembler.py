@@ -86,6 +86,8 @@ class AssemblerAgent:
         self._memory: dict[int, AssemblerBroadcast] = {}  # team member: its last broadcast
         self._out_of_range: tuple[AssemblerBroadcast, ...] = ()  # ... of those not heard now
         self._work_key: tuple | None = None  # what the deliverers' part was made from
+        self._needs_key: tuple | None = None  # (`_needs`)
+        self._needs_value: tuple = ()
         self._work: dict = {}
         self._cover_part: dict = {}
         self._broadcast_where: bytes | None = None
@@ -144,7 +146,7 @@ class AssemblerAgent:
         self._seen = {}
         self.requests = {}
         self._heard_ids = self._heard_versions = self._heard_covers = ()
-        self._region_key = self._work_key = self._cover_key = None
+        self._region_key = self._work_key = self._cover_key = self._needs_key = None
         self._promises += 1
         if self.task is not None and not rules.addable[self.task]:
             self.task = self.started = None
@@ -208,7 +210,7 @@ class AssemblerAgent:
         can = offer + (0 if self.removing else len(self._removal_options()))
         return max(0, can - len(self.requests))
 
-    def demand(self) -> tuple[float, ...]:
+    def demand(self, reserved: dict[str, int] | None = None) -> tuple[float, ...]:
         """D_i per part type, in mass units (a connector weighs its degree, a link its
         beta): the unplaced slots' Gaussian mass inside V_i, less the parts reserved for it."""
         cell = self.cover.cell
@@ -216,13 +218,24 @@ class AssemblerAgent:
             return tuple(0.0 for _ in self.types)  # (no work of its own yet)
         need = np.bincount(self._type_index, weights=cell.gaussian_mass * self._unplaced,
                            minlength=len(self.types))
-        reserved = self._reserved()
+        reserved = self._reserved() if reserved is None else reserved
         return tuple(float(need[u] - reserved[t] * self.type_weight[u])
                      for u, t in enumerate(self.types))
 
-    def demand_parts(self) -> tuple[int, ...]:
+    def _needs(self, reserved: dict[str, int]) -> tuple[tuple[float, ...], tuple[int, ...]]:
+        """(demand, demand_parts), worked out again only when what they follow from has
+        changed: half the changes of a broadcast's work (its state, where it goes) leave them
+        as they were. What is known placed only grows, so its size stands for it."""
+        key = (self.state is AssemblerState.IDLE, self.cover.cell, len(self.known_placed),
+               self.region, tuple(reserved.values()))
+        if self._needs_key != key:
+            self._needs_key = key
+            self._needs_value = (self.demand(reserved), self.demand_parts(reserved))
+        return self._needs_value
+
+    def demand_parts(self, reserved: dict[str, int] | None = None) -> tuple[int, ...]:
         """Per part type: parts of the region not yet placed and not yet promised."""
-        reserved = self._reserved()
+        reserved = self._reserved() if reserved is None else reserved
         counts = dict.fromkeys(self.types, 0)
         for k in self.unplaced():
             counts[self.rules.type_of[k]] += 1
@@ -351,13 +364,14 @@ class AssemblerAgent:
     def _work_content(self) -> dict:
         raw = self.placeable_counts()
         reserved = self._reserved()
+        demand, demand_parts = self._needs(reserved)
         waiting = self.state is AssemblerState.WAITING and self.held is None
         return dict(
-            state=self.state, demand=self.demand(),
+            state=self.state, demand=demand,
             placeable=tuple(max(0, raw[u] - reserved[u]) for u in self.types),
             can_accept=tuple(u for u in self.types if waiting and raw[u] > 0),
             neighbours=self.neighbours, placed=self._known_frozen, task=self.task,
-            task_since=self.started, demand_parts=self.demand_parts(),
+            task_since=self.started, demand_parts=demand_parts,
             **(dict(removal_demand=self.removal_demand(), removable=self.removable(),
                     serving=tuple(sorted(self.requests))) if self.rules.rebuilding else {}))
 

@@ -251,8 +251,34 @@ class PartLedger:
 
     def check(self) -> None:
         """Conservation: every part in exactly one place, every placed part in its own slot.
-        (Both worlds check at every event: a few whole-array counts, not one scan per
-        status and type.)"""
+        (Both worlds check at every event: a few whole-array counts, then, only if they do
+        not add up, the scan that names what is wrong.)"""
+        if not self._consistent():
+            self._find_fault()
+
+    def _consistent(self) -> bool:
+        """What `_find_fault` checks, at least as strictly: the counts, and each index entry
+        (robot -> part) against the part's status and holder. Entries agree with distinct
+        parts (their holders differ), so as many entries as parts of that status is all of
+        them."""
+        status = self.status
+        if status.size and (status.min() < 0 or status.max() >= len(STATUS_NAMES)):
+            return False
+        counts = np.bincount(status, minlength=len(STATUS_NAMES))
+        if counts[PLACED] != np.count_nonzero(self.slot_placed):
+            return False
+        codes, holders = status.tolist(), self.holder.tolist()
+        for code in (CARRIED, HELD):
+            index = self._by_holder[code]
+            if len(index) != counts[code] or not all(
+                    robot >= 0 and codes[part] == code and holders[part] == robot
+                    for robot, part in index.items()):
+                return False
+        stock = np.bincount(self.part_type[status == DEPOT], minlength=len(self.types))
+        return self._stock == stock.tolist()
+
+    def _find_fault(self) -> None:
+        """The first conservation fault, named (`check` found the counts do not add up)."""
         status = self.status
         if status.size and (status.min() < 0 or status.max() >= len(STATUS_NAMES)):
             raise ConservationError(f"part statuses do not add up: {self.counts()}")
@@ -273,3 +299,4 @@ class PartLedger:
         stock = np.bincount(self.part_type[status == DEPOT], minlength=len(self.types))
         if self._stock != stock.tolist():
             raise ConservationError("the depot stock count disagrees with the part statuses")
+        raise ConservationError(f"part statuses do not add up: {self.counts()}")
