@@ -47,6 +47,10 @@ DEMAND_SCALE_PER_LINK = 1.5
 #: s: a promised part not handed over by then is no longer counted on (its deliverer may
 #: have failed with it). Many times a delivery trip and an assembly in either world.
 PROMISE_TIMEOUT = 300.0
+#: s: a slot its skills gave up on (the part would not come into the gate from any place to
+#: stand) is left this long before it is tried again: robots in the way move on, and the
+#: structure around the slot grows. Other slots of the part's type are tried meanwhile.
+RETRY_AFTER = 60.0
 
 
 class AssemblerAgent:
@@ -104,6 +108,7 @@ class AssemblerAgent:
         self.promised: dict[int, str] = {}  # deliverer id -> part type on its way
         self._promised_at: dict[int, float] = {}  # ... and when it was promised
         self._promise_deadline = np.inf  # when the oldest promise is overdue
+        self._unreachable: dict[int, float] = {}  # slot its skills gave up on: until when
         self._promises = 0  # changes to `promised` so far
         self.held: str | None = None
         self.task: int | None = None  # slot being assembled
@@ -241,10 +246,13 @@ class AssemblerAgent:
             counts[self.rules.type_of[k]] += 1
         return tuple(max(0, counts[u] - reserved[u]) for u in self.types)
 
-    def _options(self) -> list[int]:
-        """Slots of its region it could fill now (none that a robot it hears is assembling)."""
+    def _options(self, retrying: bool = False) -> list[int]:
+        """Slots of its region it could fill now (none that a robot it hears is assembling,
+        none its skills gave up on lately, unless `retrying`)."""
         mask = self.rules.placeable_mask(self._known_frozen)
         options = [k for k in self.region if mask[k]]
+        if self._unreachable and not retrying:
+            options = [k for k in options if k not in self._unreachable]
         if not self.claimed:
             return options
         return [k for k in options if k not in self.claimed or k == self.task]
@@ -310,7 +318,7 @@ class AssemblerAgent:
         work_key = (self.state, self.held, self.removing, self.task, self.started,
                     self._promises,
                     len(self.known_placed),
-                    self.claimed, self.region, self.neighbours,
+                    self.claimed, self.region, self.neighbours, tuple(self._unreachable),
                     None if self.state is AssemblerState.IDLE else cover.cell)
         cover_key = (cover.moves, cover.mass, cover.settled, cover.resting, roster.team,
                      roster.gone, cover.cost_rate)
@@ -391,7 +399,8 @@ class AssemblerAgent:
     def wake_at(self) -> float:
         """When it wants to be asked again though nothing it hears changes (a world that
         asks only on change asks it then): a missing neighbour to judge, a promise overdue."""
-        return min(self.roster.deadline, self._promise_deadline)
+        return min(self.roster.deadline, self._promise_deadline,
+                   *self._unreachable.values())
 
     def _read_messages(self, obs: AssemblerObservation) -> None:
         """Promises and their cancellations; a promise unkept for PROMISE_TIMEOUT is
@@ -453,6 +462,8 @@ class AssemblerAgent:
     def _listen(self, obs: AssemblerObservation) -> tuple[AssemblerBroadcast, ...]:
         """Messages, news of its own hands, and what the team says; its partition follows."""
         self._read_messages(obs)
+        if obs.unplaceable_slot is not None or self._unreachable:
+            self._unplaceable(obs)
         news = self._hear_team(obs)
         heard = self._heard
         if obs.received_from is not None:
@@ -480,6 +491,20 @@ class AssemblerAgent:
             self._update_region(self._partners())
         return self._partners()
 
+    def _unplaceable(self, obs: AssemblerObservation) -> None:
+        """A slot its skills gave up on is left for RETRY_AFTER, its part still in hand
+        (WAITING: it takes it to another slot of its type, or waits to try again); one whose
+        wait is over may be chosen again."""
+        slot = obs.unplaceable_slot
+        if slot is not None:
+            self._unreachable[slot] = obs.time + RETRY_AFTER
+            if self.task == slot:
+                self.task = self.started = None
+                self.state = AssemblerState.WAITING
+        if any(until <= obs.time + TICK_SLACK for until in self._unreachable.values()):
+            self._unreachable = {k: until for k, until in self._unreachable.items()
+                                 if until > obs.time + TICK_SLACK}
+
     def _removal_news(self, obs: AssemblerObservation) -> None:
         """Its own hands in a removal: the part came out (it now holds it), or went to a
         deliverer (back to WAITING)."""
@@ -505,6 +530,9 @@ class AssemblerAgent:
             self.task = self.choose_slot(self.held)
             self.state = AssemblerState.MOVING_ASSEMBLY
             self._update_region(heard)
+        elif self._unreachable and any(self.rules.type_of[k] == self.held
+                                       for k in self._options(retrying=True)):
+            return  # (only a slot it gave up on lately takes it: it keeps it till then)
         else:
             self.removing = True
             self.state = AssemblerState.DISASSEMBLING
@@ -622,11 +650,16 @@ class AssemblerAgent:
             self.task, self.removing = None, False
             self.state = AssemblerState.WAITING
         if self.state is AssemblerState.WAITING:
-            if obs.held is not None and self.held is None:
+            if obs.held is not None and self.held is None and (
+                    not self._unreachable
+                    or any(self.rules.type_of[k] == obs.held for k in self._options())):
                 self.held = obs.held
                 self.task = self.choose_slot(obs.held)
                 self.state = AssemblerState.MOVING_ASSEMBLY
                 self._update_region(heard)  # (its task is its own, wherever V_i goes)
+            elif obs.held is not None and self.held is None:
+                self.held = obs.held  # (it fits only a slot given up on lately)
+                self._place_held(heard)
             elif self.held is not None and not self.removing:
                 self._place_held(heard)
             elif self.requests and (slot := self.choose_removal()) is not None:

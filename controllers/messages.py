@@ -157,6 +157,8 @@ class AssemblerObservation(NamedTuple):
     heard: tuple[AssemblerBroadcast, ...]  # other assemblers within range
     removed_slot: int | None = None  # the slot it finished taking a part out of
     given_to: int | None = None  # the deliverer it handed a part to since last time
+    #: the slot its skills gave up placing its part in (from every place to stand)
+    unplaceable_slot: int | None = None
 
 
 class DelivererObservation(NamedTuple):

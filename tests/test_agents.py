@@ -304,3 +304,43 @@ def test_local_travel_asks_the_owner_from_afar_only_when_it_must_be_the_owner(tr
     assert not known("local-travel", 3.5)
     assert not known("local-max", 5.0)
     assert known("local-travel", 4.0)  # (|c - t| + |t - x| = 4 m: just within)
+
+
+def test_assembler_leaves_a_slot_its_skills_gave_up_on_and_tries_it_again_later(truss):
+    """A placement given up from every place to stand (the physics world's skills): the
+    part stays in hand and goes to another slot of its type; with none left, the robot
+    keeps it, says it can take no such part, and tries the first slot again RETRY_AFTER on."""
+    from trussim.controllers.assembler import RETRY_AFTER
+
+    rules = BuildRules(truss)
+    a = AssemblerAgent(0, truss, rules, EqualMassCoverage(target_density(truss), 1),
+                       np.array([4.0, 3.0]))
+
+    def obs(t, goal=None, held=None, frm=None, gave_up=None):
+        position = np.array([4.0, 3.0]) if goal is None else goal
+        return AssemblerObservation(0, t, position, goal, True, held, frm, None, (), (),
+                                    unplaceable_slot=gave_up)
+
+    a.step(obs(0.0))
+    a.step(obs(0.0))
+    c = a.step(obs(1.0, held="connector", frm=7))
+    grounded = [k for k, s in enumerate(truss.slots)
+                if len(s.nodes) == 1 and s.nodes[0] in truss.grounded]
+    given_up = []
+    for n in range(len(grounded)):
+        assert a.state is AssemblerState.MOVING_ASSEMBLY and a.task not in given_up
+        c = a.step(obs(2.0 + n, c.goal, held="connector"))
+        assert c.action == "place"
+        given_up.append(a.task)
+        c = a.step(obs(2.5 + n, c.goal, held="connector", gave_up=a.task))
+    assert sorted(given_up) == sorted(grounded)
+    # every slot its connector fits was given up on: it keeps the part and waits
+    assert a.state is AssemblerState.WAITING and a.held == "connector" and a.task is None
+    assert c.goal is None and c.action is None
+    assert c.broadcast.placeable[TYPES.index("connector")] == 0
+    assert a.wake_at() == pytest.approx(2.5 + RETRY_AFTER)
+    c = a.step(obs(2.5 + RETRY_AFTER - 1.0, held="connector"))
+    assert a.state is AssemblerState.WAITING
+    c = a.step(obs(2.5 + RETRY_AFTER, held="connector"))
+    assert a.state is AssemblerState.MOVING_ASSEMBLY and a.task == given_up[0]
+    assert c.action == "approach" and c.target == given_up[0]

@@ -21,7 +21,7 @@ from trussim.envs.physics.docking import DepotVisit
 from trussim.envs.physics.handover import Grasp
 from trussim.envs.physics.params import ControlParams, DockingParams
 from trussim.envs.physics.senses import Senses
-from trussim.envs.welds import wake_body
+from trussim.envs.welds import GateResult, wake_body
 from trussim.errors import ConfigError
 from trussim.models.truss import load_structure
 
@@ -359,7 +359,7 @@ def test_an_assembler_stands_reaches_and_welds_a_grounded_hub():
         p = body.procedure
         if p is None:
             break
-        assert placing.step(body, p, arm, lambda skip: stand) is None
+        placing.step(body, p, arm, lambda skip: stand)
         tick(world, (body,))
     assert body.procedure is None, "the placement did not end"
     assert world.ledger.status[part] == PLACED and world.ledger.slot_placed[slot]
@@ -374,6 +374,46 @@ def test_an_assembler_stands_reaches_and_welds_a_grounded_hub():
     designed = world.scene.designed_pose("node:0")
     assert np.linalg.norm(world.parts.pose(part).pos - designed.pos) < 5e-4
     assert body.placed_slot == slot
+
+
+def test_an_assembler_gives_a_slot_up_that_no_place_brings_into_the_gate(monkeypatch):
+    """A part that never comes into the gate, from any of `stand_tries` places: the
+    placement ends with the part still in hand (no fault, no weld), the assembler stays
+    where it stands, and its agent's next observation names the slot."""
+    world = make_world()
+    body, arm = world.a_bodies[0], world.arms[0]
+    part = a_hub(world)
+    slot = world.truss.slot_index("node:0")
+    put_in(world, part, body.robot.holder_site_id, body.robot.holder_body_id, body.weld)
+    world.ledger.dispense_part(part, 0)
+    world.ledger.hand_over(0, 0)
+    placing, nav = world.crew.placing, world.crew.navigator
+    monkeypatch.setattr(world.crew.structure, "gate",
+                        lambda pose, designed, is_link: GateResult(False, 0.02, 0.0))
+    stand = placing.stand_pose(arm, slot, 0, taken=[])
+    nav.go(body, (Goal.SLOT, slot, 0), stand)
+    assert drive_to(world, body, 60.0)
+    placing.begin(body, part, slot, float(world.data.time))
+    for _ in range(20000):
+        p = body.procedure
+        if p is None:
+            break
+        placing.step(body, p, arm, lambda skip: stand)
+        tick(world, (body,))
+    assert body.procedure is None, "the placement did not end"
+    tries = world.params.placement.stand_tries
+    assert placing.tally.given_up == 1 and placing.tally.stand_changes == tries - 1
+    assert world.ledger.status[part] == HELD and not world.ledger.slot_placed[slot]
+    assert world.welds.is_active(world.data, body.weld)  # still in the hand
+    ev = [e for e in world.crew.journal.log.events if e["event"] == "placement_given_up"]
+    assert len(ev) == 1 and ev[0]["slot"] == "node:0" and ev[0]["places"] == tries
+    assert not [e for e in world.crew.journal.log.events if e["event"] == "placed"]
+    assert np.allclose(body.hold, world.senses.bases[body.k], atol=1e-3)  # where it stands
+    every = world.params.control.decide_every
+    world.tick = every * (world.tick // every + 1)  # (a decision tick)
+    seen = world._observe_assemblers()[0]
+    assert seen.unplaceable_slot == slot and seen.held == "connector"
+    assert world._observe_assemblers()[0].unplaceable_slot is None  # (said once)
 
 
 def test_a_place_to_stand_keeps_clear_of_what_is_taken():

@@ -113,6 +113,7 @@ class AssemblerBody(Body):
     goal_slot: int | None = None  # the slot an approach goal is for
     received_from: int | None = None  # news for its agent's next observation ...
     placed_slot: int | None = None
+    gave_up_slot: int | None = None  # the slot its placement gave up on
     removed_slot: int | None = None  # (a reconfiguration) the slot it took a part out of
     given_to: int | None = None  # ... the deliverer it put that part on
     inbox: list = field(default_factory=list)

@@ -89,10 +89,8 @@ class Crew:
                     w.deviations.append(demand_deviation(w.assembler_agents))
                     w.count_deviations.append(count_deviation(w.assembler_agents))
             elif isinstance(p, Placement):
-                fault = self.placing.step(body, p, arm,
-                                          lambda skip, b=body, s=p.slot: self.orders.stand(
-                                              b, s, skip))
-                w.fault = w.fault or fault
+                self.placing.step(body, p, arm, lambda skip, b=body, s=p.slot:
+                                  self.orders.stand(b, s, skip))
             elif isinstance(p, Removal):
                 self.removing.step(body, p, arm)
             elif isinstance(p, Give):

@@ -112,7 +112,7 @@ class PlacementParams:
     # of reach; at 3 cm a hub pressed in among its links late in a build ran out of places.
     miss_limit: float = 0.10  # m: a part this far from its slot after a reach is out of reach
     correction_max: float = 0.05  # m: the farthest a corrected target moves from the design
-    stand_tries: int = 5  # places an assembler tries before the placement is a fault
+    stand_tries: int = 5  # places an assembler tries before it gives the slot up (for a while)
     stand_shifts: tuple[float, ...] = (0.0, 0.3, -0.3, 0.55, -0.55)  # m along the structure
     settle_delay: float = 1.0  # s after the last placement before the settle movement counts
 

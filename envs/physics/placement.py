@@ -5,7 +5,9 @@ before the weld, goes in the `placed` event), then welding it into the structure
 A reach is corrected by the part's measured miss, from the joint targets that gave it (a warm
 start a few mm away: a few IK iterations, and the arm's sag under the load stays the same
 offset, so corrections converge). A part the arm cannot bring into the gate from one place is
-tried from the next; after `stand_tries` places the placement is a fault that ends the run.
+tried from the next; after `stand_tries` places the assembler gives the slot up, the part
+still in its hand, and its agent is told (it takes the part to another slot, or tries this one
+again later): the build goes on.
 """
 
 from __future__ import annotations
@@ -58,6 +60,7 @@ class PlacementTally:
 
     reach_corrections: int = 0
     stand_changes: int = 0
+    given_up: int = 0  # placements given up from every place to stand
     errors: list | None = None  # (position m, angle deg) of each placement, at its gate
 
     def __post_init__(self) -> None:
@@ -123,8 +126,8 @@ class Placing:
                            slot=self.parts.slot_keys[slot],
                            base=[round(float(v), 4) for v in self.nav.senses.bases[body.k]])
 
-    def step(self, body: AssemblerBody, p: Placement, arm: Arm, stand) -> str | None:
-        """One tick of a placement; a fault (the reason that ends the run) or None.
+    def step(self, body: AssemblerBody, p: Placement, arm: Arm, stand) -> None:
+        """One tick of a placement.
         `stand(skip)` is the pose to work from, skipping the first `skip` places."""
         t = self.nav.senses.t
         base = self.nav.senses.bases[body.k]
@@ -133,9 +136,9 @@ class Placing:
         if p.stage is PlaceStage.REACH:
             p.target = designed.pos.copy()
             p.stage = PlaceStage.ALIGN
-            return self._aim(body, p, arm, designed, is_link, q9)
-        if p.stage is PlaceStage.ALIGN and arm.ready(t):
-            return self._judge(body, p, arm, designed, is_link, q9)
+            self._aim(body, p, arm, designed, is_link, q9)
+        elif p.stage is PlaceStage.ALIGN and arm.ready(t):
+            self._judge(body, p, arm, designed, is_link, q9)
         if p.stage is PlaceStage.RESTAND:
             if arm.ready(t):
                 skip = p.stands % self.params.stand_tries
@@ -150,10 +153,9 @@ class Placing:
             body.hold = hold
             body.hold_rev += 1
             body.procedure = None
-        return None
 
     def _judge(self, body: AssemblerBody, p: Placement, arm: Arm, designed, is_link: bool,
-               q9: np.ndarray) -> str | None:
+               q9: np.ndarray) -> None:
         """The arm has done its reach: weld the part in if it is in the gate, else correct
         the reach, or work from another place."""
         now_pose = self.parts.pose(p.part)
@@ -162,12 +164,13 @@ class Placing:
             self._weld(body, p, gate)
             arm.home()
             p.stage = PlaceStage.RETRACT
-            return None
+            return
         p.tries += 1
         miss = float(np.linalg.norm(designed.pos - now_pose.pos))
         if (miss > self.params.miss_limit
                 or p.tries > self.params.place_tries * (1 + p.stands - p.blocked)):
-            return self._other_stand(body, p, arm, gate.position_error, gate.angle_error)
+            self._other_stand(body, p, arm, gate.position_error, gate.angle_error)
+            return
         corrected = p.target + (designed.pos - now_pose.pos)
         offset = corrected - designed.pos
         norm = float(np.linalg.norm(offset))
@@ -176,7 +179,7 @@ class Placing:
         p.target = designed.pos + offset
         self.tally.reach_corrections += 1
         warm = np.concatenate([self.nav.senses.bases[body.k], arm.state.goal])
-        return self._aim(body, p, arm, designed, is_link, q9, warm)
+        self._aim(body, p, arm, designed, is_link, q9, warm)
 
     def _weld(self, body: AssemblerBody, p: Placement, gate) -> None:
         self.structure.weld_in(p.part, p.slot, self.data)
@@ -194,32 +197,42 @@ class Placing:
         body.approach_skip = 0
 
     def _aim(self, body: AssemblerBody, p: Placement, arm: Arm, designed, is_link: bool,
-             q9: np.ndarray, warm: np.ndarray | None = None) -> str | None:
+             q9: np.ndarray, warm: np.ndarray | None = None) -> None:
         """Point the arm at p.target; an IK that cannot get there sends the assembler to its
-        next place (see _other_stand, whose fault it returns)."""
+        next place (see _other_stand)."""
         targets, ik_err = arm.reach(p.target, designed.axis(0) if is_link else None, q9,
                                     self.parts.body(p.part), warm)
         arm.aim(targets)
         if ik_err > self.ik_params.reach_limit:
-            return self._other_stand(body, p, arm, ik_err, None)
-        return None
+            self._other_stand(body, p, arm, ik_err, None)
 
     def _other_stand(self, body: AssemblerBody, p: Placement, arm: Arm, miss: float,
-                     angle: float | None) -> str | None:
+                     angle: float | None) -> None:
         """The part cannot be brought into the gate from here: lift the arm clear and work
         from the next place (the floor or the structure may be in the way); after
-        `stand_tries` places, the fault that ends the run."""
-        tries = self.params.stand_tries
-        if p.stands - p.blocked + 1 >= tries:
-            how = f"{1e3 * miss:.1f} mm" + ("" if angle is None else f", {angle:.1f} deg")
-            return (f"placement failed: {body.name} could not bring "
-                    f"{self.parts.slot_keys[p.slot]} within the gate ({how}) from "
-                    f"{tries} places")
+        `stand_tries` places, give the slot up."""
+        arm.home()
+        if p.stands - p.blocked + 1 >= self.params.stand_tries:
+            self._give_up(body, p, miss, angle)
+            return
         p.stands += 1
         self.tally.stand_changes += 1
-        arm.home()
         p.stage = PlaceStage.RESTAND
-        return None
+
+    def _give_up(self, body: AssemblerBody, p: Placement, miss: float,
+                 angle: float | None) -> None:
+        """No place to stand brought the part into the gate: the assembler stays where it
+        is with the part in its hand, and its agent hears of the slot (`unplaceable_slot`)."""
+        self.tally.given_up += 1
+        self.journal.event("placement_given_up", robot=body.name, part=p.part,
+                           slot=self.parts.slot_keys[p.slot], places=self.params.stand_tries,
+                           miss_mm=round(1e3 * miss, 4),
+                           angle_deg=None if angle is None else round(angle, 4))
+        body.procedure = None
+        body.gave_up_slot = p.slot
+        body.approach_skip = 0
+        body.hold_here(self.nav.senses.bases[body.k])
+        body.nav = Nav()
 
     def blocked(self, body: AssemblerBody) -> None:
         """The assembler could not get to its place (another robot stands there): it works

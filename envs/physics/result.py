@@ -88,7 +88,7 @@ class BuildEnd:
         w = self.world
         d, cfg = w.data, w.config
         now = float(d.time)
-        reason = w.fault
+        reason = None
         if any(x.number > 0 for x in self.bad_state):
             reason = BAD_STATE
         elif tick % 50 == 0:
@@ -172,6 +172,7 @@ class BuildEnd:
             "settle_movement_mm": None if settle_move is None else round(1e3 * settle_move, 4),
             "reach_corrections": tally.reach_corrections,
             "stand_changes": tally.stand_changes,
+            "placements_given_up": tally.given_up,
             "simulated_time": round(now, 6),
             "physics_steps": tick * w.params.control.substeps,
             **failure_summary(w.failures, self.rows, {i: at for i, at in w.failing.items()

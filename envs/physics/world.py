@@ -230,7 +230,6 @@ class PhysicsWorld:
         self.travel = np.zeros(nd)  # metres driven by each deliverer
         self.last_xy = np.array([self._base(r)[:2] for r in sc.deliverers])
         self.base_adr = np.array([r.base_qpos_adr[:3] for r in sc.robot_indices])
-        self.fault: str | None = None
         self.partition_end = GO_ON
         self.end = BuildEnd(self)
         self._owners = owners(self.model, sc, self.parts.slot_keys)
@@ -380,9 +379,10 @@ class PhysicsWorld:
                 id=i, time=t, position=self.a_xy[i].copy(), goal=body.goal, arrived=arrived,
                 held=self.ledger.held_type(i), received_from=body.received_from,
                 placed_slot=body.placed_slot, inbox=tuple(body.inbox), heard=tuple(near),
-                removed_slot=body.removed_slot, given_to=body.given_to))
+                removed_slot=body.removed_slot, given_to=body.given_to,
+                unplaceable_slot=body.gave_up_slot))
             body.inbox, body.received_from, body.placed_slot = [], None, None
-            body.removed_slot = body.given_to = None
+            body.removed_slot = body.given_to = body.gave_up_slot = None
         return out
 
     def _command_assemblers(self, cmds: list[Command | None]) -> None:
