@@ -409,6 +409,7 @@ def test_an_assembler_gives_a_slot_up_that_no_place_brings_into_the_gate(monkeyp
     assert len(ev) == 1 and ev[0]["slot"] == "node:0" and ev[0]["places"] == tries
     assert not [e for e in world.crew.journal.log.events if e["event"] == "placed"]
     assert np.allclose(body.hold, world.senses.bases[body.k], atol=1e-3)  # where it stands
+    assert body.tried_from == {slot: tries}  # (tried again, from the places after these)
     every = world.params.control.decide_every
     world.tick = every * (world.tick // every + 1)  # (a decision tick)
     seen = world._observe_assemblers()[0]

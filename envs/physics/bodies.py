@@ -119,6 +119,9 @@ class AssemblerBody(Body):
     inbox: list = field(default_factory=list)
     face: float | None = None  # a yaw it turns to for a grasp
     approach_skip: int = 0  # places to pass over: the first ones were blocked
+    #: per slot, the places to stand its placements have already given up from: a slot
+    #: tried again is tried from the next ones
+    tried_from: dict[int, int] = field(default_factory=dict)
     hold_rev: int = 0  # bumped whenever its holding pose changes
 
     def hold_here(self, base: np.ndarray) -> None:

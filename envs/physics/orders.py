@@ -106,7 +106,8 @@ class Orders:
         held = self.ledger.held_part(body.index)
         if c.action == "approach":
             slot = int(c.target)
-            skip = body.approach_skip % self.params.placement.stand_tries
+            skip = (body.approach_skip % self.params.placement.stand_tries
+                    + body.tried_from.get(slot, 0))
             self.nav.go(body, (Goal.SLOT, slot, skip),
                         lambda: self.stand(body, slot, skip))
         elif c.action == "place" and held is not None and body.nav.done(base):

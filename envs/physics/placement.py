@@ -7,7 +7,7 @@ start a few mm away: a few IK iterations, and the arm's sag under the load stays
 offset, so corrections converge). A part the arm cannot bring into the gate from one place is
 tried from the next; after `stand_tries` places the assembler gives the slot up, the part
 still in its hand, and its agent is told (it takes the part to another slot, or tries this one
-again later): the build goes on.
+again later, from the places after those it has tried): the build goes on.
 """
 
 from __future__ import annotations
@@ -141,7 +141,7 @@ class Placing:
             self._judge(body, p, arm, designed, is_link, q9)
         if p.stage is PlaceStage.RESTAND:
             if arm.ready(t):
-                skip = p.stands % self.params.stand_tries
+                skip = p.stands % self.params.stand_tries + body.tried_from.get(p.slot, 0)
                 self.nav.go(body, (Goal.RESTAND, p.slot, skip), lambda: stand(skip))
                 if body.nav.done(base):
                     p.stage = PlaceStage.REACH
@@ -230,6 +230,7 @@ class Placing:
                            angle_deg=None if angle is None else round(angle, 4))
         body.procedure = None
         body.gave_up_slot = p.slot
+        body.tried_from[p.slot] = body.tried_from.get(p.slot, 0) + self.params.stand_tries
         body.approach_skip = 0
         body.hold_here(self.nav.senses.bases[body.k])
         body.nav = Nav()
