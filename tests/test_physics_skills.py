@@ -342,11 +342,12 @@ def test_meeting_places_keep_clear_of_what_is_taken():
 
 
 # -- placement -------------------------------------------------------------------------------
-def test_an_assembler_stands_reaches_and_welds_a_grounded_hub():
-    world = make_world()
+def place_a_grounded_hub(world: PhysicsWorld, ticks: int) -> tuple[int, int]:
+    """A hub in assembler 0's hand, driven to its place for node:0 (grounded: placeable
+    first), its placement run until it ends; (part, slot)."""
     body, arm = world.a_bodies[0], world.arms[0]
     part = a_hub(world)
-    slot = world.truss.slot_index("node:0")  # grounded: placeable first
+    slot = world.truss.slot_index("node:0")
     put_in(world, part, body.robot.holder_site_id, body.robot.holder_body_id, body.weld)
     world.ledger.dispense_part(part, 0)
     world.ledger.hand_over(0, 0)
@@ -355,13 +356,20 @@ def test_an_assembler_stands_reaches_and_welds_a_grounded_hub():
     nav.go(body, (Goal.SLOT, slot, 0), stand)
     assert drive_to(world, body, 60.0)
     placing.begin(body, part, slot, float(world.data.time))
-    for _ in range(3000):
+    for _ in range(ticks):
         p = body.procedure
         if p is None:
             break
         placing.step(body, p, arm, lambda skip: stand)
         tick(world, (body,))
     assert body.procedure is None, "the placement did not end"
+    return part, slot
+
+
+def test_an_assembler_stands_reaches_and_welds_a_grounded_hub():
+    world = make_world()
+    body = world.a_bodies[0]
+    part, slot = place_a_grounded_hub(world, 3000)
     assert world.ledger.status[part] == PLACED and world.ledger.slot_placed[slot]
     ev = [e for e in world.crew.journal.log.events if e["event"] == "placed"]
     assert len(ev) == 1 and ev[0]["position_error_mm"] <= 1e3 * world.params.placement.gate
@@ -381,26 +389,10 @@ def test_an_assembler_gives_a_slot_up_that_no_place_brings_into_the_gate(monkeyp
     placement ends with the part still in hand (no fault, no weld), the assembler stays
     where it stands, and its agent's next observation names the slot."""
     world = make_world()
-    body, arm = world.a_bodies[0], world.arms[0]
-    part = a_hub(world)
-    slot = world.truss.slot_index("node:0")
-    put_in(world, part, body.robot.holder_site_id, body.robot.holder_body_id, body.weld)
-    world.ledger.dispense_part(part, 0)
-    world.ledger.hand_over(0, 0)
-    placing, nav = world.crew.placing, world.crew.navigator
+    body, placing = world.a_bodies[0], world.crew.placing
     monkeypatch.setattr(world.crew.structure, "gate",
                         lambda pose, designed, is_link: GateResult(False, 0.02, 0.0))
-    stand = placing.stand_pose(arm, slot, 0, taken=[])
-    nav.go(body, (Goal.SLOT, slot, 0), stand)
-    assert drive_to(world, body, 60.0)
-    placing.begin(body, part, slot, float(world.data.time))
-    for _ in range(20000):
-        p = body.procedure
-        if p is None:
-            break
-        placing.step(body, p, arm, lambda skip: stand)
-        tick(world, (body,))
-    assert body.procedure is None, "the placement did not end"
+    part, slot = place_a_grounded_hub(world, 20000)
     tries = world.params.placement.stand_tries
     assert placing.tally.given_up == 1 and placing.tally.stand_changes == tries - 1
     assert world.ledger.status[part] == HELD and not world.ledger.slot_placed[slot]
