@@ -529,7 +529,7 @@ class AssemblerAgent:
         if any(self.rules.type_of[k] == self.held for k in self._options()):
             self.task = self.choose_slot(self.held)
             self.state = AssemblerState.MOVING_ASSEMBLY
-            self._update_region(heard)
+            self._update_region(heard)  # (its task is its own, wherever V_i goes)
         elif self._unreachable and any(self.rules.type_of[k] == self.held
                                        for k in self._options(retrying=True)):
             return  # (only a slot it gave up on lately takes it: it keeps it till then)
@@ -650,15 +650,8 @@ class AssemblerAgent:
             self.task, self.removing = None, False
             self.state = AssemblerState.WAITING
         if self.state is AssemblerState.WAITING:
-            if obs.held is not None and self.held is None and (
-                    not self._unreachable
-                    or any(self.rules.type_of[k] == obs.held for k in self._options())):
-                self.held = obs.held
-                self.task = self.choose_slot(obs.held)
-                self.state = AssemblerState.MOVING_ASSEMBLY
-                self._update_region(heard)  # (its task is its own, wherever V_i goes)
-            elif obs.held is not None and self.held is None:
-                self.held = obs.held  # (it fits only a slot given up on lately)
+            if obs.held is not None and self.held is None:
+                self.held = obs.held  # (a hand-over: it takes the part to a slot of its own)
                 self._place_held(heard)
             elif self.held is not None and not self.removing:
                 self._place_held(heard)

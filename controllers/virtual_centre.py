@@ -111,7 +111,7 @@ class Roster:
         self._last_ids = tuple([b.id for b in heard]) if ids is None else ids
         if time + TICK_SLACK >= self.deadline:
             before = self.gone
-            self._judge(time, tuple(b.id for b in heard))
+            self._judge(time, self._last_ids)
             if self.gone is not before:
                 self.team = self.team - self.gone
 

@@ -417,10 +417,11 @@ class KinematicWorld:
         self._start_key: tuple | None = None  # (prepare)
         self._trace = trace
         self._frames = True  # (prepare: whether it records trace frames)
-        #: a deliverer on its way is asked again only when whom it hears, or their states,
-        #: change: true where its choices read neither where it is nor what it is told on the
-        #: way (no revealed density, no reconfiguration, no travel-weighing policy)
-        self._lean_on_the_way = (self.reveal is None and rebuild is None and switch is None
+        #: a deliverer on its way, or waiting on its chosen robot, is asked again only when
+        #: what it reads then changes (`_observe_deliverers`): true where its choices read
+        #: neither where it is on the way nor the other robots' broadcasts but for their
+        #: states (no revealed density, no reconfiguration, no travel-weighing policy)
+        self._lean_signatures = (self.reveal is None and rebuild is None and switch is None
                                  and config.policy != "local-travel")
         self._resumed = False  # its first coverage was copied from an earlier build's
         for f in config.failures:
@@ -696,7 +697,7 @@ class KinematicWorld:
             sets[None] = [tuple(broadcasts), tuple(map(id, broadcasts)), None]
         stock_now = None  # (the depot's stock, read once)
         carried = ledger.carried_types(len(s.deliverers))
-        lean = self._lean_on_the_way
+        lean = self._lean_signatures
         out: list[DelivererObservation | None] = []
         for j, (agent, m) in enumerate(zip(s.deliverers, s.d_movers, strict=True)):
             if j in s.d_quiet:
@@ -711,33 +712,27 @@ class KinematicWorld:
             if agent.state is DelivererState.IDLE:
                 # (one that waits for the assemblers to leave IDLE takes only their states
                 # from what they say: the first coverage changes the rest every round)
-                if got[2] is None:
-                    got[2] = tuple([(b.id, b.state) for b in heard])
-                near_ids = got[2]
+                near_ids = _states(got)
             p = m.position
             p_bytes = p.tobytes()
             at_depot = p_bytes == depot_bytes
             carrying = carried[j]
             goal_bytes = _bytes(m.goal)
+            stock = None
             if lean and agent.state in _ON_THE_WAY and not at_depot and \
                     goal_bytes is not None and p_bytes != goal_bytes:
                 # (a deliverer on its way decides nothing until it arrives: it notes only
                 # who it hears in which state, so where it is on the way is no input)
-                if got[2] is None:
-                    got[2] = tuple([(b.id, b.state) for b in heard])
-                stock = None
-                sig = (_ON_THE_WAY, goal_bytes, carrying, got[2])
+                sig = (_ON_THE_WAY, goal_bytes, carrying, _states(got))
             elif lean and agent.state is DelivererState.TO_ASSEMBLY and not at_depot and \
                     t + _PATIENCE_MARGIN < agent.patience_ends():
                 # (one that goes to or waits at its chosen robot, its patience not yet run
                 # out, changes its mind only for what that robot says: the others' broadcasts
                 # are no input until then, but who it hears in which states is)
-                if got[2] is None:
-                    got[2] = tuple([(b.id, b.state) for b in heard])
+                states = _states(got)
                 chosen = agent.chosen
-                said = id(broadcasts[chosen]) if any(i == chosen for i, _ in got[2]) else None
-                stock = None
-                sig = (_WAITING_ON, p_bytes, goal_bytes, carrying, said, got[2])
+                said = id(broadcasts[chosen]) if any(i == chosen for i, _ in states) else None
+                sig = (_WAITING_ON, p_bytes, goal_bytes, carrying, said, states)
             else:
                 if at_depot and stock_now is None:
                     stock_now = ledger.stock()
@@ -1143,6 +1138,13 @@ _ON_THE_WAY = frozenset({DelivererState.TO_SOURCE, DelivererState.TO_TARGET})
 #: how long before that (s) it goes back to the whole signature (a float's rounding apart)
 _WAITING_ON = "waiting on"
 _PATIENCE_MARGIN = 1e-6
+
+
+def _states(got: list) -> tuple:
+    """A heard set's (id, state)s, made once a round (`_observe_deliverers`' `sets`)."""
+    if got[2] is None:
+        got[2] = tuple([(b.id, b.state) for b in got[0]])
+    return got[2]
 
 
 def _renamed(memo: tuple, renamed: dict[int, int]) -> tuple:

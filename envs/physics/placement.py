@@ -137,8 +137,10 @@ class Placing:
             p.target = designed.pos.copy()
             p.stage = PlaceStage.ALIGN
             self._aim(body, p, arm, designed, is_link, q9)
-        elif p.stage is PlaceStage.ALIGN and arm.ready(t):
+            return
+        if p.stage is PlaceStage.ALIGN and arm.ready(t):
             self._judge(body, p, arm, designed, is_link, q9)
+            return
         if p.stage is PlaceStage.RESTAND:
             if arm.ready(t):
                 skip = p.stands % self.params.stand_tries + body.tried_from.get(p.slot, 0)
