@@ -258,6 +258,24 @@ class DelivererAgent:
         return self.types[max(in_stock, key=lambda k: (stock[k], -k))]
 
     # -- the state machine ---------------------------------------------------------------
+    def hear_states(self, time: float, states, carrying: str | None) -> None:
+        """What every decision starts from: when each robot it hears, as (id, state) pairs,
+        last changed its state (its patience counts from then), and the trip it is on. A
+        world that asks only on change gives it just this where nothing else it reads has
+        changed (on its way, or waiting on its chosen robot): the decision would be the
+        one it made last."""
+        seen = self._heard_state
+        for j, state in states:
+            was = seen.get(j)
+            if was is None or was[0] is not state:
+                seen[j] = (state, time)
+        self._clock = time
+        if carrying is None:  # a new trip: nothing promised, no robot passed over yet
+            self._passed = frozenset()
+            self._watch = None
+        else:
+            self._asked = None  # the depot handed a part out
+
     def _learn(self, obs: DelivererObservation) -> None:
         """What the revealed density is made of: placements and tasks it hears of (in a
         reconfiguration: the work it hears done)."""
@@ -297,18 +315,7 @@ class DelivererAgent:
         action = None
         target = None
 
-        seen, now = self._heard_state, obs.time
-        for j, b in heard.items():  # when each robot it hears last changed its state
-            was = seen.get(j)
-            if was is None or was[0] is not b.state:
-                seen[j] = (b.state, now)
-        self._clock = now
-
-        if obs.carrying is None:  # a new trip: nothing promised, no robot passed over yet
-            self._passed = frozenset()
-            self._watch = None
-        else:
-            self._asked = None  # the depot handed a part out
+        self.hear_states(obs.time, [(j, b.state) for j, b in heard.items()], obs.carrying)
 
         if self.state is DelivererState.IDLE and not self.done and not any(
                 b.state is AssemblerState.IDLE for b in heard.values()):

@@ -267,10 +267,16 @@ class _Team:
     commands: list[Command] = field(default_factory=list)
     memo: list[tuple[tuple, Command, object] | None] = field(default_factory=list)
     asked: list[tuple[tuple, Enum, object] | None] = field(default_factory=list)
+    #: the heard (id, state)s each agent last took in, where its memo leaves them out
+    noted: list[tuple | None] = field(default_factory=list)
+    #: the commands of the round before, which the world has carried out
+    applied: list[Command | None] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.memo = [None] * len(self.agents)
         self.asked = [None] * len(self.agents)
+        self.noted = [None] * len(self.agents)
+        self.commands = [None] * len(self.agents)
 
     def keep(self, commands: list[Command | None]) -> None:
         """The team's commands of this round, the remembered one where an agent was not
@@ -285,7 +291,7 @@ class _Team:
             sig, state, alive = asked[i]
             settled = agents[i].state is state and not (once and cmd.messages)
             memo[i] = (sig, cmd, alive) if settled else None
-        self.commands = kept
+        self.applied, self.commands = self.commands, kept
 
 
 @dataclass
@@ -689,6 +695,7 @@ class KinematicWorld:
         s, ledger = self.state, self.ledger
         t, everyone = s.t, s.everyone
         broadcasts, memo, asked = s.broadcasts, s.d_team.memo, s.d_team.asked
+        noted = s.d_team.noted
         depot_bytes = self._depot_bytes
         # (deliverers near one another hear the same assemblers: each set is made once)
         # [heard, their identities, their (id, state)s]
@@ -718,29 +725,36 @@ class KinematicWorld:
             at_depot = p_bytes == depot_bytes
             carrying = carried[j]
             goal_bytes = _bytes(m.goal)
-            stock = None
+            stock = states = None
             if lean and agent.state in _ON_THE_WAY and not at_depot and \
                     goal_bytes is not None and p_bytes != goal_bytes:
-                # (a deliverer on its way decides nothing until it arrives: it notes only
-                # who it hears in which state, so where it is on the way is no input)
-                sig = (_ON_THE_WAY, goal_bytes, carrying, _states(got))
+                # (a deliverer on its way decides nothing until it arrives: where it is on
+                # the way is no input, and who it hears in which state it only notes)
+                sig = (_ON_THE_WAY, goal_bytes, carrying)
+                states = _states(got)
             elif lean and agent.state is DelivererState.TO_ASSEMBLY and not at_depot and \
                     t + _PATIENCE_MARGIN < agent.patience_ends():
                 # (one that goes to or waits at its chosen robot, its patience not yet run
                 # out, changes its mind only for what that robot says: the others' broadcasts
-                # are no input until then, but who it hears in which states is)
+                # are no input until then, and their states it only notes)
                 states = _states(got)
                 chosen = agent.chosen
-                said = id(broadcasts[chosen]) if any(i == chosen for i, _ in states) else None
-                sig = (_WAITING_ON, p_bytes, goal_bytes, carrying, said, states)
+                said = id(broadcasts[chosen]) if everyone or chosen in key else None
+                sig = (_WAITING_ON, p_bytes, goal_bytes, carrying, said)
             else:
                 if at_depot and stock_now is None:
                     stock_now = ledger.stock()
                 stock = stock_now if at_depot else None
                 sig = (p_bytes, goal_bytes, carrying, stock, near_ids)
             if memo[j] is not None and memo[j][0] == sig:
+                if states is not None and states != noted[j]:
+                    # (what a step would take from this round: the command stays the one
+                    # remembered)
+                    agent.hear_states(t, states, carrying)
+                    noted[j] = states
                 out.append(None)
                 continue
+            noted[j] = states
             out.append(DelivererObservation(
                 id=j, time=t, position=p.copy(), goal=None if m.goal is None else m.goal.copy(),
                 arrived=m.arrived(), carrying=carrying, at_depot=at_depot, depot_stock=stock,
@@ -756,13 +770,20 @@ class KinematicWorld:
         starts; whether anything changed decides whether the instant goes on."""
         s = self.state
         a_cmds, d_cmds = s.a_team.commands, s.d_team.commands
-        changed = any(c.messages for c in d_cmds)
-        for body, c in zip(s.bodies, a_cmds, strict=True):
-            changed |= _set_goal(body.mover, c.goal)
-        for m, c in zip(s.d_movers, d_cmds, strict=True):
-            changed |= _set_goal(m, c.goal)
-            for to, msg in c.messages:
-                s.bodies[to].inbox.append(msg)
+        changed = False
+        # (a command carried out in the round before, reused, sets the goal it set then:
+        # nothing but a failure changes a goal between rounds, and a failed robot's
+        # commands are new each round)
+        for body, c, was in zip(s.bodies, a_cmds, s.a_team.applied, strict=True):
+            if c is not was:
+                changed |= _set_goal(body.mover, c.goal)
+        for m, c, was in zip(s.d_movers, d_cmds, s.d_team.applied, strict=True):
+            if c is not was:
+                changed |= _set_goal(m, c.goal)
+            if c.messages:
+                changed = True
+                for to, msg in c.messages:
+                    s.bodies[to].inbox.append(msg)
         changed |= self._deliverer_actions(d_cmds, a_cmds)
         changed |= self._start_assemblies(a_cmds)
         changed |= s.before != [a.state for a in s.everybody]
@@ -1150,11 +1171,13 @@ def _states(got: list) -> tuple:
 def _renamed(memo: tuple, renamed: dict[int, int]) -> tuple:
     """A deliverer's memo entry with the identities in its signature made the copies'."""
     sig, cmd, alive = memo
-    near = sig[-1]
-    if near and isinstance(near[0], int):
-        sig = (*sig[:-1], tuple([renamed[k] for k in near]))
-    elif sig[0] == _WAITING_ON and sig[4] is not None:
-        sig = (*sig[:4], renamed[sig[4]], sig[5])
+    if sig[0] == _WAITING_ON:
+        if sig[4] is not None:
+            sig = (*sig[:4], renamed[sig[4]])
+    elif sig[0] is not _ON_THE_WAY:
+        near = sig[-1]
+        if near and isinstance(near[0], int):
+            sig = (*sig[:-1], tuple([renamed[k] for k in near]))
     return (sig, cmd, alive)
 
 
