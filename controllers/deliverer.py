@@ -64,6 +64,8 @@ from trussim.errors import ConfigError
 from trussim.models.density import Density
 
 POLICIES = ("local-max", "probabilistic", "local-travel")
+#: a reconfiguration's states of a trip whose part comes out of the structure
+_FETCHING = frozenset({DelivererState.TO_PICKUP, DelivererState.PICKING})
 MEET_TOLERANCE = 0.3
 """m: a deliverer that arrived where it was sent to meet an assembler is there even if the
 assembler's reported position has moved this little since."""
@@ -166,6 +168,21 @@ class DelivererAgent:
         was = self._heard_state.get(self.chosen)
         since = self._watch_since if was is None else min(self._watch_since, was[1])
         return since + self.patience
+
+    def wake_at(self) -> float:
+        """When time alone may first change its next decision, as of its last one: its
+        patience with the robot it waits on runs out (ToASSEMBLY, PICKING), or with the
+        depot's answer, or a part type it left alone may be asked for again (inf: never). A
+        world that asks only on change asks it at every instant from then on, as a world
+        that asks every round would."""
+        times = [self.patience_ends()]
+        if self.state is DelivererState.PICKING and self._watch is not None \
+                and self._watch[0] == self.chosen:
+            times.append(self._watch_since + self.patience)
+        if self._asked is not None:
+            times.append(self._asked[1] + self.depot_patience)
+        times += [until for until in self._left_alone.values() if until > self._clock]
+        return min([t for t in times if t > -math.inf], default=math.inf)
 
     # -- decisions -----------------------------------------------------------------------
     def owner_of(self, q: np.ndarray, heard: dict[int, AssemblerBroadcast]) -> int | None:
@@ -270,11 +287,14 @@ class DelivererAgent:
             if was is None or was[0] is not state:
                 seen[j] = (state, time)
         self._clock = time
-        if carrying is None:  # a new trip: nothing promised, no robot passed over yet
+        if carrying is not None:
+            self._asked = None  # the depot handed a part out
+        elif self.state not in _FETCHING:
+            # a new trip: nothing promised, no robot passed over yet (one fetching a part
+            # from the structure carries none yet: its patience with the robot that is to
+            # give it one goes on)
             self._passed = frozenset()
             self._watch = None
-        else:
-            self._asked = None  # the depot handed a part out
 
     def _learn(self, obs: DelivererObservation) -> None:
         """What the revealed density is made of: placements and tasks it hears of (in a

@@ -716,17 +716,19 @@ class KinematicWorld:
                 heard = tuple([broadcasts[i] for i in key])
                 got = sets[key] = [heard, tuple(map(id, heard)), None]
             heard, near_ids = got[0], got[1]
-            if agent.state is DelivererState.IDLE:
-                # (one that waits for the assemblers to leave IDLE takes only their states
-                # from what they say: the first coverage changes the rest every round)
-                near_ids = _states(got)
             p = m.position
             p_bytes = p.tobytes()
             at_depot = p_bytes == depot_bytes
             carrying = carried[j]
             goal_bytes = _bytes(m.goal)
             stock = states = None
-            if lean and agent.state in _ON_THE_WAY and not at_depot and \
+            if lean and agent.state is DelivererState.IDLE:
+                # (one that waits for the assemblers it hears to leave IDLE decides by that
+                # alone, and notes their states)
+                states = _states(got)
+                sig = (_IDLE_AMONG, p_bytes, goal_bytes, carrying,
+                       any(state is AssemblerState.IDLE for _, state in states))
+            elif lean and agent.state in _ON_THE_WAY and not at_depot and \
                     goal_bytes is not None and p_bytes != goal_bytes:
                 # (a deliverer on its way decides nothing until it arrives: where it is on
                 # the way is no input, and who it hears in which state it only notes)
@@ -735,17 +737,29 @@ class KinematicWorld:
             elif lean and agent.state is DelivererState.TO_ASSEMBLY and not at_depot and \
                     t + _PATIENCE_MARGIN < agent.patience_ends():
                 # (one that goes to or waits at its chosen robot, its patience not yet run
-                # out, changes its mind only for what that robot says: the others' broadcasts
-                # are no input until then, and their states it only notes)
+                # out, changes its mind only for that robot's state, and, once that robot
+                # waits, its place and what it can take, and whether it has got there: the
+                # rest of its broadcast and the others' are no input until then, and their
+                # states it only notes)
                 states = _states(got)
                 chosen = agent.chosen
-                said = id(broadcasts[chosen]) if everyone or chosen in key else None
-                sig = (_WAITING_ON, p_bytes, goal_bytes, carrying, said)
+                said, where = None, p_bytes
+                if everyone or chosen in key:
+                    b = broadcasts[chosen]
+                    if b.state is AssemblerState.WAITING:
+                        said = (b.position.tobytes(), b.can_accept)
+                        where = p_bytes == goal_bytes
+                    else:
+                        said = b.state
+                sig = (_WAITING_ON, where, goal_bytes, carrying, said)
             else:
                 if at_depot and stock_now is None:
                     stock_now = ledger.stock()
                 stock = stock_now if at_depot else None
-                sig = (p_bytes, goal_bytes, carrying, stock, near_ids)
+                # (one whose patience has run out is asked at every instant, as it would be
+                # every round: time is then an input)
+                late = t if t + _PATIENCE_MARGIN >= agent.wake_at() else None
+                sig = (p_bytes, goal_bytes, carrying, stock, near_ids, late)
             if memo[j] is not None and memo[j][0] == sig:
                 if states is not None and states != noted[j]:
                     # (what a step would take from this round: the command stays the one
@@ -1159,6 +1173,8 @@ _ON_THE_WAY = frozenset({DelivererState.TO_SOURCE, DelivererState.TO_TARGET})
 #: how long before that (s) it goes back to the whole signature (a float's rounding apart)
 _WAITING_ON = "waiting on"
 _PATIENCE_MARGIN = 1e-6
+#: the tag of the signature of a deliverer waiting for the first coverage to end
+_IDLE_AMONG = "idle among"
 
 
 def _states(got: list) -> tuple:
@@ -1171,13 +1187,10 @@ def _states(got: list) -> tuple:
 def _renamed(memo: tuple, renamed: dict[int, int]) -> tuple:
     """A deliverer's memo entry with the identities in its signature made the copies'."""
     sig, cmd, alive = memo
-    if sig[0] == _WAITING_ON:
-        if sig[4] is not None:
-            sig = (*sig[:4], renamed[sig[4]])
-    elif sig[0] is not _ON_THE_WAY:
-        near = sig[-1]
+    if sig[0] is not _ON_THE_WAY and sig[0] != _WAITING_ON and sig[0] != _IDLE_AMONG:
+        near = sig[4]
         if near and isinstance(near[0], int):
-            sig = (*sig[:-1], tuple([renamed[k] for k in near]))
+            sig = (*sig[:4], tuple([renamed[k] for k in near]), sig[5])
     return (sig, cmd, alive)
 
 

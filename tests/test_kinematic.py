@@ -1,5 +1,6 @@
 """The kinematic world: complete builds, the paper's balance result, determinism, faults."""
 
+import copy
 import json
 
 import numpy as np
@@ -12,12 +13,17 @@ from trussim.envs.failures import parse_failure
 from trussim.envs.kinematic import KinematicConfig, KinematicWorld
 from trussim.envs.ledger import PLACED
 from trussim.errors import ConfigError
+from trussim.models.reconfig import reconfiguration
 from trussim.models.truss import load_structure, parse_structure
 
 
-def run(structure="a-bridge", seed=0, **kw):
+def world(structure="a-bridge", seed=0, **kw) -> KinematicWorld:
     truss = load_structure(structure) if isinstance(structure, str) else structure
-    return KinematicWorld(truss, KinematicConfig(**kw), np.random.default_rng(seed)).run()
+    return KinematicWorld(truss, KinematicConfig(**kw), np.random.default_rng(seed))
+
+
+def run(structure="a-bridge", seed=0, **kw):
+    return world(structure, seed, **kw).run()
 
 
 def same_summary(a: dict, b: dict) -> bool:
@@ -110,6 +116,77 @@ def test_asking_every_agent_every_round_changes_nothing(monkeypatch, kw):
     assert same_summary(asked.summary, reused.summary)
     assert asked.events == reused.events
     assert asked.summary["completed"]
+
+
+def _same_value(a, b) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and \
+            np.array_equal(a, b)
+    if isinstance(a, np.random.Generator):
+        return a.bit_generator.state == b.bit_generator.state
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same_value(a[k], b[k]) for k in a)
+    return a == b
+
+
+def _a_to_m(**kw) -> KinematicWorld:
+    rb = reconfiguration(load_structure("a-bridge"), load_structure("m-bridge"))
+    return KinematicWorld(rb.union, KinematicConfig(**kw), np.random.default_rng(0), rebuild=rb)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: world(assemblers=4, deliverers=16, assembly_time=5.0),
+    lambda: world(assemblers=10, deliverers=40, assembly_time=20.0),
+    # (assemblies that outlast a deliverer's patience)
+    lambda: world(assemblers=2, deliverers=8, assembly_time=150.0),
+    # (the worlds whose deliverers read more of what they hear)
+    lambda: world(assemblers=4, deliverers=8, order="connected"),
+    lambda: world(assemblers=4, deliverers=8, policy="local-travel", assembly_time=5.0),
+    lambda: _a_to_m(assemblers=4, deliverers=4),
+], ids=["4+16", "10+40", "patience", "ordered", "local-travel", "a-to-m"])
+def test_every_reused_deliverer_command_is_the_one_it_would_give(monkeypatch, make):
+    """Round by round, a deliverer the world does not ask (its command reused, its heard
+    states only noted) is asked on the side, a twin of it with the whole observation: the
+    twin gives the reused command and ends in the state the deliverer is left in."""
+    observe = KinematicWorld._observe_deliverers
+    checked = []
+
+    def audited(world):
+        s = world.state
+        team = s.d_team
+        twins = []
+        for agent in s.deliverers:
+            twin = copy.copy(agent)
+            twin._heard_state, twin._left_alone = dict(agent._heard_state), dict(
+                agent._left_alone)
+            twin._starts = dict(agent._starts)
+            twin.rng = copy.deepcopy(agent.rng)
+            twins.append(twin)
+        kept = team.memo, list(team.asked), list(team.noted)
+        team.memo = [None] * len(kept[0])
+        full = observe(world)  # (every deliverer's observation)
+        team.memo, team.asked, team.noted = kept
+        out = observe(world)
+        for j, (obs, whole) in enumerate(zip(out, full, strict=True)):
+            if obs is not None or whole is None or team.memo[j] is None:
+                continue
+            reused, given = team.memo[j][1], twins[j].step(whole)
+            assert _same_value(given.goal, reused.goal) and given.action == reused.action \
+                and given.target == reused.target and not given.messages, (s.t, j)
+            # (but for the time of its last decision, which every decision sets first)
+            mine, twin = dict(vars(s.deliverers[j])), dict(vars(twins[j]))
+            for k in ("_clock", "_now"):
+                del mine[k], twin[k]
+            assert mine.keys() == twin.keys()
+            assert all(_same_value(mine[k], twin[k]) for k in mine), (
+                s.t, j, [k for k in mine if not _same_value(mine[k], twin[k])])
+            checked.append(j)
+        return out
+
+    monkeypatch.setattr(KinematicWorld, "_observe_deliverers", audited)
+    summary = make().run().summary
+    assert summary["completed"], summary.get("reason")  # (an assertion above ends the run)
+    assert len(checked) > 200  # (the reuse this checks is no rare case)
 
 
 def test_a_build_without_trace_frames_is_the_same_build():

@@ -443,6 +443,28 @@ def test_deliverer_cancels_a_request_the_assembler_turned_down(a_to_m):
     assert (3, Request(0, cancel=True)) in c.messages and d.state.value != "PICKING"
 
 
+def test_deliverer_waits_on_a_giver_no_longer_than_its_patience_however_often_asked(a_to_m):
+    """PICKING: a robot that stays in one state with the requested part for over `patience`
+    is given up, whether the deliverer is asked every few seconds or only at the end (its
+    patience counted from when it began waiting on that state, not from its last
+    decision: it carries nothing yet, but its trip goes on)."""
+    from trussim.controllers.messages import AssemblerState, Request
+
+    for every in (5.0, None):
+        d = _deliverer(a_to_m)
+        source = d.step(_dobs([0, 0], None, _giver(AssemblerState.WAITING))).goal
+        d.step(_dobs(source, source, _giver(AssemblerState.WAITING)))
+        busy = _giver(AssemblerState.MOVING_DISASSEMBLY, serving=(0,))
+        d.step(_dobs(source, source, busy))
+        assert d.state.value == "PICKING" and d.wake_at() == pytest.approx(d.patience)
+        times = np.arange(every, d.patience, every) if every else []
+        for t in times:  # (within its patience: it waits)
+            c = d.step(_dobs(source, source, busy)._replace(time=float(t)))
+            assert d.state.value == "PICKING" and not c.messages
+        c = d.step(_dobs(source, source, busy)._replace(time=d.patience + 1.0))
+        assert (3, Request(0, cancel=True)) in c.messages and d.state.value != "PICKING"
+
+
 def test_deliverer_returns_a_part_the_new_structure_has_no_slot_for(a_to_m):
     from trussim.controllers.messages import AssemblerState
 
