@@ -271,6 +271,7 @@ class _Team:
     noted: list[tuple | None] = field(default_factory=list)
     #: the commands of the round before, which the world has carried out
     applied: list[Command | None] = field(default_factory=list)
+    moved_on: bool = False  # an agent's decision this round changed its state
 
     def __post_init__(self) -> None:
         self.memo = [None] * len(self.agents)
@@ -280,18 +281,23 @@ class _Team:
 
     def keep(self, commands: list[Command | None]) -> None:
         """The team's commands of this round, the remembered one where an agent was not
-        asked."""
+        asked; whether an agent asked changed its state (only a decision changes one)."""
         agents, memo, asked, once = self.agents, self.memo, self.asked, self.once_if_messages
         kept: list[Command] = []
+        moved_on = False
         for i, cmd in enumerate(commands):
             if cmd is None:
                 kept.append(memo[i][1])
                 continue
             kept.append(cmd)
             sig, state, alive = asked[i]
-            settled = agents[i].state is state and not (once and cmd.messages)
-            memo[i] = (sig, cmd, alive) if settled else None
+            same = agents[i].state is state
+            moved_on |= not same
+            # (a failed robot's command, made by the world, is never reused: sig None)
+            memo[i] = (sig, cmd, alive) if same and sig is not None \
+                and not (once and cmd.messages) else None
         self.applied, self.commands = self.commands, kept
+        self.moved_on = moved_on
 
 
 @dataclass
@@ -329,7 +335,6 @@ class BuildState:
     near_a: list[list[int]] = field(default_factory=list)  # whom each assembler hears
     near_d: list[tuple[int, ...]] = field(default_factory=list)  # ... and each deliverer
     everyone: bool = False  # every robot hears every assembler (the usual case)
-    before: list[Enum] = field(default_factory=list)  # every agent's state as the round began
     tick: int = 0  # coverage ticks so far (a tick is due at tick * dt)
     silent: dict[int, float] = field(default_factory=dict)  # assembler: from when unheard
     quiet: frozenset[int] = frozenset()  # assemblers unheard now
@@ -516,12 +521,12 @@ class KinematicWorld:
         if team is Team.DELIVERERS:
             for j in s.d_quiet:
                 commands[j] = Command()
-                s.d_team.memo[j] = None
+                s.d_team.asked[j] = (None, s.deliverers[j].state, None)  # (it decides nothing)
             s.d_team.keep(commands)
             return
         for i in s.quiet:
             commands[i] = Command(broadcast=s.broadcasts[i])
-            s.a_team.memo[i] = None
+            s.a_team.asked[i] = (None, s.assemblers[i].state, None)
         s.a_team.keep(commands)
         before = s.broadcasts
         s.broadcasts = [c.broadcast for c in s.a_team.commands]
@@ -631,7 +636,6 @@ class KinematicWorld:
         s = self.state
         if s.moved:
             self._hear()
-        s.before = [a.state for a in s.everybody]
         t, everyone = s.t, s.everyone
         if s.failing:  # (everyone hears where everyone is now, and says so)
             s.broadcasts = [b if i in s.quiet else b.moved_to(s.bodies[i].mover.position.copy(), t)
@@ -642,26 +646,25 @@ class KinematicWorld:
         # its sender is (its failure detector would only judge from an older sighting)
         said = tuple([(b.id, b.peer_version) for b in broadcasts])
         out: list[AssemblerObservation | None] = []
+        quiet, failing = s.quiet, s.failing
         for i, (agent, body) in enumerate(zip(s.assemblers, s.bodies, strict=True)):
-            if everyone:
-                near = broadcasts[:i] + broadcasts[i + 1:]
-                near_ids = said[:i] + said[i + 1:]
-            else:
-                near = [broadcasts[j] for j in s.near_a[i]]
-                near_ids = tuple([said[j] for j in s.near_a[i]])
-            if i in s.quiet:
+            if i in quiet:
                 out.append(None)
                 continue
+            near_ids = said[:i] + said[i + 1:] if everyone else \
+                tuple([said[j] for j in s.near_a[i]])
             m = body.mover
             # an assembler still covering is asked at every instant (it knows its ticks), and
             # one whose own timer is due (a neighbour missed, a promise overdue)
-            tick = t if (broadcasts[i].covering or s.failing
+            tick = t if (broadcasts[i].covering or failing
                          or agent.wake_at() <= t + 1e-9) else None
             sig = (m.position.tobytes(), _bytes(m.goal), body.held, body.received_from,
                    body.placed_slot, body.removed_slot, body.given_to, near_ids, tick)
             if not body.inbox and memo[i] is not None and memo[i][0] == sig:
                 out.append(None)  # same inputs, settled agent: same command
                 continue
+            near = broadcasts[:i] + broadcasts[i + 1:] if everyone else \
+                [broadcasts[j] for j in s.near_a[i]]
             out.append(AssemblerObservation(
                 id=i, time=t, position=m.position.copy(),
                 goal=None if m.goal is None else m.goal.copy(), arrived=m.arrived(),
@@ -706,8 +709,9 @@ class KinematicWorld:
         carried = ledger.carried_types(len(s.deliverers))
         lean = self._lean_signatures
         out: list[DelivererObservation | None] = []
+        quiet = s.d_quiet
         for j, (agent, m) in enumerate(zip(s.deliverers, s.d_movers, strict=True)):
-            if j in s.d_quiet:
+            if j in quiet:
                 out.append(None)
                 continue
             key = None if everyone else s.near_d[j]
@@ -715,26 +719,26 @@ class KinematicWorld:
             if got is None:
                 heard = tuple([broadcasts[i] for i in key])
                 got = sets[key] = [heard, tuple(map(id, heard)), None]
-            heard, near_ids = got[0], got[1]
             p = m.position
             p_bytes = p.tobytes()
             at_depot = p_bytes == depot_bytes
             carrying = carried[j]
-            goal_bytes = _bytes(m.goal)
+            goal_bytes = None if m.goal is None else m.goal.tobytes()
             stock = states = None
-            if lean and agent.state is DelivererState.IDLE:
+            state = agent.state
+            if lean and state is DelivererState.IDLE:
                 # (one that waits for the assemblers it hears to leave IDLE decides by that
                 # alone, and notes their states)
                 states = _states(got)
                 sig = (_IDLE_AMONG, p_bytes, goal_bytes, carrying,
-                       any(state is AssemblerState.IDLE for _, state in states))
-            elif lean and agent.state in _ON_THE_WAY and not at_depot and \
+                       any(st is AssemblerState.IDLE for _, st in states))
+            elif lean and state in _ON_THE_WAY and not at_depot and \
                     goal_bytes is not None and p_bytes != goal_bytes:
                 # (a deliverer on its way decides nothing until it arrives: where it is on
                 # the way is no input, and who it hears in which state it only notes)
                 sig = (_ON_THE_WAY, goal_bytes, carrying)
                 states = _states(got)
-            elif lean and agent.state is DelivererState.TO_ASSEMBLY and not at_depot and \
+            elif lean and state is DelivererState.TO_ASSEMBLY and not at_depot and \
                     t + _PATIENCE_MARGIN < agent.patience_ends():
                 # (one that goes to or waits at its chosen robot, its patience not yet run
                 # out, changes its mind only for that robot's state, and, once that robot
@@ -759,7 +763,7 @@ class KinematicWorld:
                 # (one whose patience has run out is asked at every instant, as it would be
                 # every round: time is then an input)
                 late = t if t + _PATIENCE_MARGIN >= agent.wake_at() else None
-                sig = (p_bytes, goal_bytes, carrying, stock, near_ids, late)
+                sig = (p_bytes, goal_bytes, carrying, stock, got[1], late)
             if memo[j] is not None and memo[j][0] == sig:
                 if states is not None and states != noted[j]:
                     # (what a step would take from this round: the command stays the one
@@ -769,13 +773,14 @@ class KinematicWorld:
                 out.append(None)
                 continue
             noted[j] = states
+            heard = got[0]
             out.append(DelivererObservation(
                 id=j, time=t, position=p.copy(), goal=None if m.goal is None else m.goal.copy(),
                 arrived=m.arrived(), carrying=carrying, at_depot=at_depot, depot_stock=stock,
                 heard=heard))
             # (the broadcasts are kept alive with the signature that names them by identity:
             # an identity is never another broadcast's while the memo holds it)
-            asked[j] = (sig, agent.state, heard)
+            asked[j] = (sig, state, heard)
         return out
 
     # -- carrying commands out -------------------------------------------------------------
@@ -800,7 +805,7 @@ class KinematicWorld:
                     s.bodies[to].inbox.append(msg)
         changed |= self._deliverer_actions(d_cmds, a_cmds)
         changed |= self._start_assemblies(a_cmds)
-        changed |= s.before != [a.state for a in s.everybody]
+        changed |= s.a_team.moved_on or s.d_team.moved_on
         changed |= s.news
         if self.ledger.all_placed() and self.switch is None:
             return Round.COMPLETE
@@ -812,7 +817,10 @@ class KinematicWorld:
         s, ledger, depot = self.state, self.ledger, self.depot
         changed = False
         for j, c in enumerate(d_cmds):
-            action, position = c.action, s.d_movers[j].position
+            action = c.action
+            if action not in _DELIVERER_ACTIONS:  # (travelling, approaching, waiting)
+                continue
+            position = s.d_movers[j].position
             if action == Action.PICKUP and np.array_equal(position, depot):
                 part = ledger.dispense(c.target, j)
                 if part is not None:
@@ -908,9 +916,11 @@ class KinematicWorld:
             return Step(True, why)  # regions that overlap: no build can follow from that
         speed = cfg.speed
         # (a robot following its moving centre arrives at no event: it is there by the tick)
-        follow = [c.action == Action.FOLLOW for c in s.a_team.commands]
-        dt_move = min([m.time_to_goal(speed) for k, m in enumerate(s.movers)
-                       if k >= len(follow) or not follow[k]], default=np.inf)
+        times = [b.mover.time_to_goal(speed) for b, c in zip(s.bodies, s.a_team.commands,
+                                                             strict=True)
+                 if c.action != Action.FOLLOW]
+        times += [m.time_to_goal(speed) for m in s.d_movers]
+        dt_move = min(times, default=np.inf)
         dt_done = min(b.busy_until for b in s.bodies) - s.t
         t_tick, t_silence = self._next_tick(), min(
             [at for i, at in s.silent.items() if i not in s.quiet]
@@ -1167,6 +1177,8 @@ class KinematicWorld:
                                            masses, H, self.ledger))
 
 
+#: what the world does for a deliverer's command (`_deliverer_actions`)
+_DELIVERER_ACTIONS = frozenset({Action.PICKUP, Action.RETURN, Action.HANDOVER, Action.COLLECT})
 #: deliverer states in which one that has not arrived only travels (`_observe_deliverers`)
 _ON_THE_WAY = frozenset({DelivererState.TO_SOURCE, DelivererState.TO_TARGET})
 #: the tag of the signature of a deliverer in ToASSEMBLY before its patience runs out, and
