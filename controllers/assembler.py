@@ -81,6 +81,9 @@ class AssemblerAgent:
         self._seen: dict[int, frozenset[int]] = {}  # robot: the placed set it last said
         self.claimed: frozenset[int] = frozenset()  # slots robots it hears are assembling
         self._region_key: tuple | None = None
+        self._owners_key: tuple | None = None  # the centres `_owners` was worked out from
+        self._owners = np.zeros(0, dtype=int)  # each slot's nearest robot, by those centres
+        self._options_kept: tuple | None = None  # (`_options`: what it followed from, it)
         # whom it heard last, and the versions of what they said (what an assembler takes
         # from it; the partition's)
         self._heard_ids: tuple[int, ...] = ()
@@ -152,6 +155,7 @@ class AssemblerAgent:
         self.requests = {}
         self._heard_ids = self._heard_versions = self._heard_covers = ()
         self._region_key = self._work_key = self._cover_key = self._needs_key = None
+        self._owners_key = None
         self._promises += 1
         if self.task is not None and not rules.addable[self.task]:
             self.task = self.started = None
@@ -248,7 +252,22 @@ class AssemblerAgent:
 
     def _options(self, retrying: bool = False) -> list[int]:
         """Slots of its region it could fill now (none that a robot it hears is assembling,
-        none its skills gave up on lately, unless `retrying`)."""
+        none its skills gave up on lately, unless `retrying`; read-only: a step asks several
+        times, so the list is kept while what it follows from stays the same)."""
+        if self._unreachable:
+            return self._work_out_options(retrying)
+        key = (self.rules, self._known_frozen, self.region, self.claimed, self.task)
+        kept = self._options_kept
+        if kept is not None:
+            was = kept[0]
+            if was[0] is key[0] and was[1] is key[1] and was[2] is key[2] \
+                    and was[3] == key[3] and was[4] == key[4]:
+                return kept[1]
+        options = self._work_out_options(retrying)
+        self._options_kept = (key, options)
+        return options
+
+    def _work_out_options(self, retrying: bool) -> list[int]:
         mask = self.rules.placeable_mask(self._known_frozen)
         options = [k for k in self.region if mask[k]]
         if self._unreachable and not retrying:
@@ -292,14 +311,17 @@ class AssemblerAgent:
 
     def _update_region(self, heard: tuple[AssemblerBroadcast, ...]) -> None:
         """Its slots: those nearest its centre among the centres it hears, and its task."""
-        key = (self.centre.tobytes(), self.task,
-               tuple((b.id, b.centre.tobytes()) for b in heard))
+        centres = (self.centre.tobytes(), tuple([(b.id, b.centre.tobytes()) for b in heard]))
+        key = (centres[0], self.task, centres[1])
         if key == self._region_key:
             return
         self._region_key = key
-        others = [(b.id, b.centre) for b in heard]
-        owners = slot_owners(self.truss, self.dim, self.id, self.centre, others,
-                             points=self._slot_points)
+        if centres != self._owners_key:  # (a new task alone leaves every slot's owner)
+            self._owners_key = centres
+            self._owners = slot_owners(self.truss, self.dim, self.id, self.centre,
+                                       [(b.id, b.centre) for b in heard],
+                                       points=self._slot_points)
+        owners = self._owners
         mine = owners == self.id
         if self.task is not None:
             mine[self.task] = True
