@@ -660,9 +660,19 @@ class KinematicWorld:
                          or agent.wake_at() <= t + 1e-9) else None
             sig = (m.position.tobytes(), _bytes(m.goal), body.held, body.received_from,
                    body.placed_slot, body.removed_slot, body.given_to, near_ids, tick)
-            if not body.inbox and memo[i] is not None and memo[i][0] == sig:
-                out.append(None)  # same inputs, settled agent: same command
-                continue
+            kept = memo[i]
+            if not body.inbox and kept is not None:
+                if kept[0] == sig:
+                    out.append(None)  # same inputs, settled agent: same command
+                    continue
+                old = kept[0]
+                if old[:7] == sig[:7] and old[8] == tick:
+                    near = broadcasts[:i] + broadcasts[i + 1:] if everyone else \
+                        [broadcasts[j] for j in s.near_a[i]]
+                    if _nothing_new(kept[2], near, agent._known_frozen, self.reveal is not None):
+                        memo[i] = (sig, kept[1], near)
+                        out.append(None)
+                        continue
             near = broadcasts[:i] + broadcasts[i + 1:] if everyone else \
                 [broadcasts[j] for j in s.near_a[i]]
             out.append(AssemblerObservation(
@@ -673,7 +683,7 @@ class KinematicWorld:
                 removed_slot=body.removed_slot, given_to=body.given_to))
             body.inbox = []
             body.received_from = body.placed_slot = body.removed_slot = body.given_to = None
-            asked[i] = (sig, agent.state, None)
+            asked[i] = (sig, agent.state, near)
         return out
 
     def _prefetch_regions(self) -> None:
@@ -1194,6 +1204,25 @@ def _states(got: list) -> tuple:
     if got[2] is None:
         got[2] = tuple([(b.id, b.state) for b in got[0]])
     return got[2]
+
+
+def _nothing_new(before: list, now: list, known: frozenset[int], reveal: bool) -> bool:
+    """An assembler that settled on what it heard `before` hears nothing new `now` (the
+    same robots; the same partition, tasks and, in construction in order, task starts; no
+    placement it does not know): it would decide the same. A robot's placed set changes
+    by identity as it takes in what others placed, which its listeners know already."""
+    if len(before) != len(now):
+        return False
+    for a, b in zip(before, now, strict=True):
+        if a is b:
+            continue
+        if a.id != b.id or a.cover_version != b.cover_version or a.task != b.task or (
+                reveal and a.task_since != b.task_since):
+            return False
+        p, q = a.placed, b.placed
+        if p is not q and not ((p is known or p <= known) and (q is known or q <= known)):
+            return False
+    return True
 
 
 def _renamed(memo: tuple, renamed: dict[int, int]) -> tuple:

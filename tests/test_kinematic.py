@@ -189,6 +189,53 @@ def test_every_reused_deliverer_command_is_the_one_it_would_give(monkeypatch, ma
     assert len(checked) > 200  # (the reuse this checks is no rare case)
 
 
+@pytest.mark.parametrize("kw, every", [
+    (dict(assemblers=6, deliverers=6, assembly_time=5.0), 1),
+    (dict(assemblers=10, deliverers=10, assembly_time=20.0), 4),
+    (dict(assemblers=3, deliverers=6, policy="probabilistic", fail_random=1, spares=2), 1),
+], ids=["6+6", "10+10", "failure"])
+def test_every_reused_assembler_command_is_the_one_it_would_give(monkeypatch, kw, every):
+    """Round by round, an assembler the world does not ask (one in `every`) is asked on the
+    side, a twin of it with the whole observation: the twin gives the reused command, and
+    broadcasts what the reused one says. (Not in construction in order: there a resting
+    robot's revealed density still grows for T_a after an assembly it heard of begins, and
+    it is asked again only at its next change of input: the world notices late.)"""
+    from trussim.controllers.messages import AssemblerObservation
+
+    observe = KinematicWorld._observe_assemblers
+    checked = []
+
+    def audited(world):
+        s = world.state
+        out = observe(world)
+        for i, obs in enumerate(out):
+            if obs is not None or i in s.quiet or s.a_team.memo[i] is None:
+                continue
+            checked.append(i)
+            if len(checked) % every:
+                continue
+            m = s.bodies[i].mover
+            twin = copy.deepcopy(s.assemblers[i], world._shared())
+            heard = [b for j, b in enumerate(s.broadcasts) if j != i and s.hears_a[i, j]]
+            given = twin.step(AssemblerObservation(
+                id=i, time=s.t, position=m.position.copy(),
+                goal=None if m.goal is None else m.goal.copy(), arrived=m.arrived(),
+                held=s.bodies[i].held, received_from=None, placed_slot=None, inbox=(),
+                heard=tuple(heard)))
+            reused = s.a_team.memo[i][1]
+            assert _same_value(given.goal, reused.goal) and given.action == reused.action \
+                and given.target == reused.target, (s.t, i)
+            said, was = vars(given.broadcast), vars(reused.broadcast)
+            assert all(_same_value(said[k], was[k]) for k in was), (
+                s.t, i, [k for k in was if not _same_value(said[k], was[k])])
+        return out
+
+    monkeypatch.setattr(KinematicWorld, "_observe_assemblers", audited)
+    summary = run(**kw).summary
+    assert summary["completed"], summary.get("reason")  # (an assertion above ends the run)
+    assert len(checked) > 1000
+
+
 def test_a_build_without_trace_frames_is_the_same_build():
     """A sweep's build whose run folder is not written records no trace frames (unless
     failures need them): its summary and events are those of the build that does."""
