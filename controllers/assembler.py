@@ -421,8 +421,10 @@ class AssemblerAgent:
     def wake_at(self) -> float:
         """When it wants to be asked again though nothing it hears changes (a world that
         asks only on change asks it then): a missing neighbour to judge, a promise overdue."""
-        return min(self.roster.deadline, self._promise_deadline,
-                   *self._unreachable.values())
+        if self._unreachable:
+            return min(self.roster.deadline, self._promise_deadline,
+                       *self._unreachable.values())
+        return min(self.roster.deadline, self._promise_deadline)
 
     def _read_messages(self, obs: AssemblerObservation) -> None:
         """Promises and their cancellations; a promise unkept for PROMISE_TIMEOUT is

@@ -615,7 +615,8 @@ class KinematicWorld:
         na = len(s.bodies)
         # (every robot against every assembler at once: movers are the assemblers first)
         pos = np.array([m.position for m in s.movers]).reshape(len(s.movers), dim)
-        hears = np.linalg.norm(pos[:, None, :] - pos[None, :na, :], axis=2) <= r
+        gap = pos[:, None, :] - pos[None, :na, :]
+        hears = np.sqrt(np.add.reduce(gap * gap, axis=2)) <= r  # (np.linalg.norm's own sum)
         s.hears_a, s.hears_d = hears[:na], hears[na:]
         if s.quiet:
             silent = list(s.quiet)

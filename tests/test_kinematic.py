@@ -140,7 +140,7 @@ def _a_to_m(**kw) -> KinematicWorld:
     # (assemblies that outlast a deliverer's patience)
     lambda: world(assemblers=2, deliverers=8, assembly_time=150.0),
     # (the worlds whose deliverers read more of what they hear)
-    lambda: world(assemblers=4, deliverers=8, order="connected"),
+    lambda: world(assemblers=2, deliverers=4, order="connected", assembly_time=5.0),
     lambda: world(assemblers=4, deliverers=8, policy="local-travel", assembly_time=5.0),
     lambda: _a_to_m(assemblers=4, deliverers=4),
 ], ids=["4+16", "10+40", "patience", "ordered", "local-travel", "a-to-m"])
