@@ -747,7 +747,7 @@ class KinematicWorld:
                     goal_bytes is not None and p_bytes != goal_bytes:
                 # (a deliverer on its way decides nothing until it arrives: where it is on
                 # the way is no input, and who it hears in which state it only notes)
-                sig = (_ON_THE_WAY, goal_bytes, carrying)
+                sig = (_TRAVELLING, goal_bytes, carrying)
                 states = _states(got)
             elif lean and state is DelivererState.TO_ASSEMBLY and not at_depot and \
                     t + _PATIENCE_MARGIN < agent.patience_ends():
@@ -1198,6 +1198,8 @@ _WAITING_ON = "waiting on"
 _PATIENCE_MARGIN = 1e-6
 #: the tag of the signature of a deliverer waiting for the first coverage to end
 _IDLE_AMONG = "idle among"
+#: ... and of one on its way (tags are strings: a copied world's signatures keep them equal)
+_TRAVELLING = "on its way"
 
 
 def _states(got: list) -> tuple:
@@ -1229,7 +1231,7 @@ def _nothing_new(before: list, now: list, known: frozenset[int], reveal: bool) -
 def _renamed(memo: tuple, renamed: dict[int, int]) -> tuple:
     """A deliverer's memo entry with the identities in its signature made the copies'."""
     sig, cmd, alive = memo
-    if sig[0] is not _ON_THE_WAY and sig[0] != _WAITING_ON and sig[0] != _IDLE_AMONG:
+    if not isinstance(sig[0], str):  # (the lean signatures, tagged, name no broadcast)
         near = sig[4]
         if near and isinstance(near[0], int):
             sig = (*sig[:4], tuple([renamed[k] for k in near]), sig[5])
