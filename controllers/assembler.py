@@ -418,6 +418,11 @@ class AssemblerAgent:
     def work_position(self, slot: int) -> np.ndarray:
         return self.truss.slots[slot].position[: self.dim].copy()
 
+    def awaits_a_round(self) -> bool:
+        """Asked again at this instant with nothing new, it would decide: its partition's
+        tick waits a round to hear the masses that belong to the centres it hears."""
+        return self.cover.awaits_a_round
+
     def wake_at(self) -> float:
         """When it wants to be asked again though nothing it hears changes (a world that
         asks only on change asks it then): a missing neighbour to judge, a promise overdue."""

@@ -137,7 +137,7 @@ class RevealedDensity:
         settled = placed - {k for k, _ in live} if live else placed
         fractions = self.reachable(settled).astype(float)
         ramps = np.zeros(self._n)
-        ramp_end = np.inf
+        ramping = []  # (what each assembly still brings in, and when it ends)
         t_a = self.reveal_time
         for slot, start in live:
             opened = self.opened_by(settled, slot)
@@ -145,10 +145,16 @@ class RevealedDensity:
             fractions = np.where(opened, np.maximum(fractions, progress), fractions)
             if progress < 1.0:
                 ramps[opened] = 1.0 / t_a
-                ramp_end = min(ramp_end, start + t_a)
+                ramping.append((opened, start + t_a))
         fractions[list(placed)] = 1.0  # (a placed part's own slot is whole, chains or not)
-        ramps[fractions >= 1.0] = 0.0
-        key = fractions.tobytes() + ramps.tobytes() + np.float64(ramp_end).tobytes()
+        whole = fractions >= 1.0
+        ramps[whole] = 0.0
+        # (an assembly whose slots are all whole already brings nothing in: its end is no
+        # change of the density, and the density alone is the key, so that a robot asked
+        # at that instant finds the view it has and nothing new)
+        ramp_end = min((end for opened, end in ramping if (opened & ~whole).any()),
+                       default=np.inf)
+        key = fractions.tobytes() + ramps.tobytes()
         view = self._by_key.get(key)
         if view is not None:  # (the same density: the same object, for identity tests)
             return view

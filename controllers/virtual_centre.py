@@ -176,6 +176,7 @@ class VirtualCentre:
         self._where: tuple | None = None  # ... their centres and team
         self._obs: CoverageObservation | None = None  # ... and the observation they are from
         self._rests = False  # `resting`, as of its last update
+        self._awaits_a_round = False  # `awaits_a_round`, as of its last update
         self.moves = 0
         self.cost_rate = 0.0  # its own term of dH/dt at its last decision (Eq. 14)
         self.feed_forward = 0.0  # F_i at its last decision (Eq. 11)
@@ -185,6 +186,13 @@ class VirtualCentre:
     def resting(self) -> bool:
         """Nothing to do on the next tick unless what it hears changes."""
         return self._rests
+
+    @property
+    def awaits_a_round(self) -> bool:
+        """Its tick is due but what it heard at its last update was new: asked again at the
+        same instant with nothing new, it decides (a world that asks only on change must
+        ask it all the same)."""
+        return self._awaits_a_round
 
     def observation(self, heard: Sequence[Announcement]) -> CoverageObservation:
         """What its region and command are computed from (the same for a batch prefetch)."""
@@ -226,7 +234,9 @@ class VirtualCentre:
         quiet = inputs == self._inputs or (obs.rate is not None and where == self._where)
         self._inputs, self._where = inputs, where
         self._rests = self._all_settled and inputs == self._decided
-        if not quiet or time + TICK_SLACK < self.next_tick or self.resting:
+        due = time + TICK_SLACK >= self.next_tick and not self._rests
+        self._awaits_a_round = due and not quiet
+        if not quiet or not due:
             return False
         command = self.controller.command(obs, self.cell)
         self._decided = inputs

@@ -659,6 +659,8 @@ class KinematicWorld:
             # one whose own timer is due (a neighbour missed, a promise overdue)
             tick = t if (broadcasts[i].covering or failing
                          or agent.wake_at() <= t + 1e-9) else None
+            if tick is not None and agent.awaits_a_round():  # (asked again, it decides)
+                tick = (t, s.rounds_here)
             sig = (m.position.tobytes(), _bytes(m.goal), body.held, body.received_from,
                    body.placed_slot, body.removed_slot, body.given_to, near_ids, tick)
             kept = memo[i]

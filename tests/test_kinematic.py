@@ -193,13 +193,15 @@ def test_every_reused_deliverer_command_is_the_one_it_would_give(monkeypatch, ma
     (dict(assemblers=6, deliverers=6, assembly_time=5.0), 1),
     (dict(assemblers=10, deliverers=10, assembly_time=20.0), 4),
     (dict(assemblers=3, deliverers=6, policy="probabilistic", fail_random=1, spares=2), 1),
-], ids=["6+6", "10+10", "failure"])
+    (dict(structure="a-bridge-corner", assemblers=2, deliverers=2, order="connected",
+          assembly_time=5.0, max_time=450.0), 1),  # (both faults show before 450 s)
+], ids=["6+6", "10+10", "failure", "ordered"])
 def test_every_reused_assembler_command_is_the_one_it_would_give(monkeypatch, kw, every):
     """Round by round, an assembler the world does not ask (one in `every`) is asked on the
     side, a twin of it with the whole observation: the twin gives the reused command, and
-    broadcasts what the reused one says. (Not in construction in order: there a resting
-    robot's revealed density still grows for T_a after an assembly it heard of begins, and
-    it is asked again only at its next change of input: the world notices late.)"""
+    broadcasts what the reused one says. In construction in order it fails when an assembly
+    whose slots are all revealed already changes the density's key as it ends, or when the
+    world does not ask again a robot whose partition's tick waits a round."""
     from trussim.controllers.messages import AssemblerObservation
 
     observe = KinematicWorld._observe_assemblers
@@ -215,7 +217,11 @@ def test_every_reused_assembler_command_is_the_one_it_would_give(monkeypatch, kw
             if len(checked) % every:
                 continue
             m = s.bodies[i].mover
-            twin = copy.deepcopy(s.assemblers[i], world._shared())
+            # (the revealed density is a pure function of what it is asked: shared, as the
+            # structure is, with the view the robot holds, not copied with its caches)
+            view = s.assemblers[i].cover.view
+            twin = copy.deepcopy(s.assemblers[i], {**world._shared(), id(world.reveal):
+                                                   world.reveal, id(view): view})
             heard = [b for j, b in enumerate(s.broadcasts) if j != i and s.hears_a[i, j]]
             given = twin.step(AssemblerObservation(
                 id=i, time=s.t, position=m.position.copy(),
@@ -232,8 +238,9 @@ def test_every_reused_assembler_command_is_the_one_it_would_give(monkeypatch, kw
 
     monkeypatch.setattr(KinematicWorld, "_observe_assemblers", audited)
     summary = run(**kw).summary
-    assert summary["completed"], summary.get("reason")  # (an assertion above ends the run)
-    assert len(checked) > 1000
+    # (an assertion above ends the run)
+    assert summary["completed"] or summary["reason"].startswith("max-time"), summary["reason"]
+    assert len(checked) > 500
 
 
 def test_a_build_without_trace_frames_is_the_same_build():
