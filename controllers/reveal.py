@@ -150,11 +150,11 @@ class RevealedDensity:
         whole = fractions >= 1.0
         ramps[whole] = 0.0
         # (an assembly whose slots are all whole already brings nothing in: its end is no
-        # change of the density, and the density alone is the key, so that a robot asked
-        # at that instant finds the view it has and nothing new)
+        # change of the density, so that a robot asked at that instant finds the view it
+        # has and nothing new)
         ramp_end = min((end for opened, end in ramping if (opened & ~whole).any()),
                        default=np.inf)
-        key = fractions.tobytes() + ramps.tobytes()
+        key = fractions.tobytes() + ramps.tobytes() + np.float64(ramp_end).tobytes()
         view = self._by_key.get(key)
         if view is not None:  # (the same density: the same object, for identity tests)
             return view
